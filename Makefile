@@ -1,0 +1,18 @@
+# The two entry points of the README. Both set up what is missing first (scripts/bootstrap.sh).
+SCENE ?= usd_scenes/whitted_1980.xml
+OUT   ?= whitted_1980.png
+
+.PHONY: render test lint setup
+
+setup:
+	@bash scripts/bootstrap.sh
+
+render: setup
+	.venv/bin/whitted render $(SCENE) -o $(OUT)
+
+test: setup
+	.venv/bin/ruff check .
+	.venv/bin/python -m pytest -q
+
+lint: setup
+	.venv/bin/ruff check .

@@ -1,0 +1,1 @@
+"""Surface models registered as Mitsuba BSDF plugins."""

@@ -1,0 +1,1 @@
+"""The ``whitted`` command line."""

@@ -1,0 +1,1 @@
+"""The Whitted integrator and the pieces it is made of."""

@@ -1,0 +1,147 @@
+"""Local illumination: one shadow ray per light (stratified samples on area lights), summed over all lights.
+
+Whitted sums the contribution of every light at every shaded point; there is no random light
+choice. The emitters are flattened into a table of shadow samples (one entry for a delta light,
+``n`` stratified entries for an area light or an environment) and a symbolic loop walks the
+table, so the kernel's size does not grow with the number of lights.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+
+from .random import hash_2d
+
+SHADOWS = ("opaque", "transmissive")
+SHADINGS = ("physical", "classic")
+
+
+@dataclass
+class LightTable:
+    """Shadow-sample table: for entry k, the emitter, its stratum and the side of its strata grid."""
+
+    emitter: mi.UInt32
+    stratum: mi.UInt32
+    side: mi.UInt32
+    count: int
+
+
+def build_light_table(scene: mi.Scene, area_samples: int, include_environment: bool) -> LightTable:
+    """Flatten the scene's emitters into shadow-sample entries."""
+    side = max(1, math.ceil(math.sqrt(area_samples)))
+    emitters, strata, sides = [], [], []
+    for i, emitter in enumerate(scene.emitters()):
+        infinite = mi.has_flag(emitter.flags(), mi.EmitterFlags.Infinite)
+        delta = mi.has_flag(emitter.flags(), mi.EmitterFlags.Delta)
+        if infinite and not delta and not include_environment:
+            continue
+        n = 1 if delta else side
+        for j in range(n * n):
+            emitters.append(i)
+            strata.append(j)
+            sides.append(n)
+    return LightTable(mi.UInt32(emitters), mi.UInt32(strata), mi.UInt32(sides), len(emitters))
+
+
+class Lighting:
+    """Sums ``S_i * (light i's contribution)`` at a set of surface interactions."""
+
+    def __init__(self, shading: str, shadows: str, max_segments: int):
+        self.classic = shading == "classic"
+        self.transmissive = shadows == "transmissive"
+        self.max_segments = max_segments
+
+    def direct(self, scene: mi.Scene, table: LightTable, si: mi.SurfaceInteraction3f, bsdf: mi.BSDFPtr,
+               slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool):
+        """Light reflected towards ``si.wi`` by the smooth lobes; returns (radiance, shadow rays cast)."""
+        L = dr.zeros(mi.Color3f, dr.width(si))
+        rays = dr.zeros(mi.UInt32, dr.width(si))
+        if table.count == 0:
+            return L, rays
+        ctx = mi.BSDFContext()
+        active = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+        if self.classic:
+            c_r = bsdf.eval_diffuse_reflectance(si, active)
+            c_p = bsdf.eval_attribute_3("specular_reflectance", si, active)
+            p = bsdf.eval_attribute_1("exponent", si, active)
+            seed_model = active & bsdf.has_attribute("exponent", active)
+        emitters = scene.emitters_dr()
+        k = mi.UInt32(0)
+
+        def cond(k, L, rays):
+            return k < table.count
+
+        def body(k, L, rays):
+            emitter = dr.gather(mi.EmitterPtr, emitters, dr.gather(mi.UInt32, table.emitter, k, active), active)
+            j = dr.gather(mi.UInt32, table.stratum, k, active)
+            side = dr.maximum(dr.gather(mi.UInt32, table.side, k, active), 1)  # masked lanes read 0
+            u = hash_2d(slot, seed, depth, k)
+            inv = dr.rcp(mi.Float(side))
+            sample = mi.Point2f((mi.Float(j % side) + u.x) * inv, (mi.Float(j // side) + u.y) * inv)
+            ds, c_l = emitter.sample_direction(si, sample, active)
+            c_l *= dr.square(inv)  # average over the light's strata
+            wo = si.to_local(ds.d)
+            f = bsdf.eval(ctx, si, wo, active)
+            if self.classic:
+                # The seed's model for the whitted BSDF; other BSDFs keep their shape without the 1/pi.
+                h = dr.normalize(wo + si.wi)
+                front = (mi.Frame3f.cos_theta(si.wi) > 0) & (wo.z > 0)
+                seed_f = c_r * dr.maximum(wo.z, 0.0) + c_p * dr.power(dr.maximum(h.z, 0.0), p)
+                f = dr.select(seed_model, dr.select(front, seed_f, 0.0), dr.pi * f)
+            value = f * c_l
+            lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
+            shadow, n = self.visibility(scene, si, ds, lit)
+            L += dr.select(lit, value * shadow, 0.0)
+            rays += n
+            return k + 1, L, rays
+
+        _, L, rays = dr.while_loop((k, L, rays), cond, body, labels=("k", "L", "rays"),
+                                   label="whitted_lights")
+        return L, rays
+
+    def visibility(self, scene, si, ds, active):
+        """Shadow factor S in [0, 1] (per channel when shadows are transmissive), and rays cast."""
+        ray = si.spawn_ray_to(ds.p)
+        if not self.transmissive:
+            blocked = scene.ray_test(ray, active)
+            return dr.select(blocked, 0.0, mi.Color3f(1.0)), mi.UInt32(dr.select(active, 1, 0))
+        return self._transmittance(scene, ray, ds, active)
+
+    def _transmittance(self, scene, ray, ds, active):
+        """Follow the shadow ray through transmissive surfaces, multiplying their transmittance.
+
+        The ray is not bent (Whitted's approximation): each crossing is weighted by the surface's
+        straight-through transmittance, its delta transmission lobe in importance mode (no radiance
+        scaling) plus any null (cut-out) transmission.
+        """
+        ctx = mi.BSDFContext(mi.TransportMode.Importance, +mi.BSDFFlags.DeltaTransmission)
+        T = mi.Color3f(1.0)
+        rays = mi.UInt32(0)
+        segment = mi.UInt32(0)
+        target = ds.p
+
+        def cond(ray, T, rays, segment, active):
+            return active
+
+        def body(ray, T, rays, segment, active):
+            si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
+            rays += dr.select(active, 1, 0)
+            hit = active & si.is_valid()
+            bsdf = si.bsdf(ray)
+            _, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), hit)
+            t = w + bsdf.eval_null_transmission(si, hit)
+            T = dr.select(hit, T * t, T)
+            segment += 1
+            active = hit & (dr.max(T) > 0)
+            T = dr.select(active & (segment >= self.max_segments), 0.0, T)
+            active &= segment < self.max_segments
+            ray = dr.select(active, si.spawn_ray_to(target), ray)
+            return ray, T, rays, segment, active
+
+        _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, mi.Bool(active)), cond, body,
+                                         label="whitted_transmissive_shadow")
+        return dr.select(active, T, 0.0), rays

@@ -1,0 +1,118 @@
+"""Loading a scene file for rendering, with command-line overrides applied.
+
+Mitsuba XML is edited before Mitsuba parses it: the integrator becomes ``whitted`` (keeping the
+scene's own ``whitted`` settings unless overridden) and the film takes the requested resolution.
+USD files go through :mod:`whitted_plugin.usd` when it is available.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mitsuba as mi
+
+from .registry import INTEGRATOR_NAME
+
+XML_SUFFIXES = (".xml",)
+USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+
+
+class SceneError(ValueError):
+    """A scene cannot be loaded; the message names the file (and the element, where known)."""
+
+
+@dataclass
+class LoadOptions:
+    """What the command line asks to change in the scene."""
+
+    integrator: dict = field(default_factory=dict)  # whitted parameters to set
+    resolution: tuple[int, int] | None = None
+    camera: str | None = None
+    frame: float | None = None
+    notes: list[str] = field(default_factory=list)  # things worth telling the user
+
+
+def _xml_value(name: str, value) -> ET.Element:
+    if isinstance(value, bool):
+        return ET.Element("boolean", name=name, value=str(value).lower())
+    if isinstance(value, int):
+        return ET.Element("integer", name=name, value=str(value))
+    if isinstance(value, float):
+        return ET.Element("float", name=name, value=repr(value))
+    if isinstance(value, (list, tuple)):
+        return ET.Element("rgb", name=name, value=", ".join(repr(float(v)) for v in value))
+    return ET.Element("string", name=name, value=str(value))
+
+
+def _edit_xml(path: Path, options: LoadOptions) -> str:
+    try:
+        tree = ET.parse(path)
+    except ET.ParseError as e:
+        raise SceneError(f"'{path}' is not valid XML: {e}") from None
+    root = tree.getroot()
+    if root.tag != "scene":
+        raise SceneError(f"'{path}' is not a Mitsuba scene (root element <{root.tag}>, expected <scene>)")
+    integ = root.find("integrator")
+    if integ is None or integ.get("type") != INTEGRATOR_NAME:
+        if integ is not None:
+            options.notes.append(f"the scene's '{integ.get('type')}' integrator is replaced by '{INTEGRATOR_NAME}'")
+            root.remove(integ)
+        integ = ET.Element("integrator", type=INTEGRATOR_NAME)
+        root.insert(0, integ)
+    for name, value in options.integrator.items():
+        for old in [c for c in integ if c.get("name") == name]:
+            integ.remove(old)
+        integ.append(_xml_value(name, value))
+    if options.resolution is not None:
+        film = root.find("sensor/film")
+        if film is None:
+            raise SceneError(f"'{path}' has no <sensor> with a <film> to set the resolution on")
+        for name, value in zip(("width", "height"), options.resolution, strict=True):
+            for old in [c for c in film if c.get("name") == name]:
+                film.remove(old)
+            film.append(_xml_value(name, int(value)))
+    if options.camera is not None:
+        raise SceneError("--camera applies to USD scenes; a Mitsuba XML scene renders its first sensor")
+    return ET.tostring(root, encoding="unicode")
+
+
+def load_scene(path: str | Path, options: LoadOptions | None = None) -> mi.Scene:
+    """Load a Mitsuba XML or USD scene with the overrides of ``options`` applied."""
+    path = Path(path)
+    options = options or LoadOptions()
+    if not path.exists():
+        raise SceneError(f"cannot read scene '{path}': no such file")
+    if not path.is_file():
+        raise SceneError(f"cannot read scene '{path}': not a file")
+    suffix = path.suffix.lower()
+    if suffix in USD_SUFFIXES:
+        return _load_usd(path, options)
+    if suffix not in XML_SUFFIXES:
+        raise SceneError(f"cannot read scene '{path}': unknown scene type '{suffix}' "
+                         f"(use {', '.join(XML_SUFFIXES + USD_SUFFIXES)})")
+    text = _edit_xml(path, options)
+    resolver = mi.Thread.thread().file_resolver()
+    resolver.prepend(str(path.resolve().parent))
+    try:
+        # Parallel loading constructs Python plugins on worker threads, which corrupts Mitsuba 3.9's
+        # parser state ("basic_string::_M_create" errors): load sequentially.
+        return mi.load_string(text, parallel=False)
+    except RuntimeError as e:
+        raise SceneError(f"cannot load '{path}': {_first_line(e)}") from None
+
+
+def _load_usd(path: Path, options: LoadOptions) -> mi.Scene:
+    try:
+        from . import usd
+    except ImportError as e:
+        raise SceneError(f"cannot read '{path}': USD support is not available ({e})") from None
+    integrator = {"type": INTEGRATOR_NAME, **options.integrator}
+    return usd.load_scene(path, frame=options.frame, camera=options.camera,
+                          resolution=options.resolution, integrator=integrator)
+
+
+def _first_line(e: Exception) -> str:
+    text = str(e).strip()
+    return text.splitlines()[-1] if text else type(e).__name__
