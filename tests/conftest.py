@@ -1,0 +1,24 @@
+"""Shared test set-up: every test runs on the CPU variant with the plugins registered."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("DRJIT_NUM_THREADS", str(os.cpu_count() or 2))
+
+import mitsuba as mi  # noqa: E402
+
+import whitted_plugin  # noqa: E402
+
+VARIANT = "llvm_ad_rgb"
+
+
+@pytest.fixture(autouse=True)
+def _variant():
+    """Tests that switch variants must not leak the switch into the next test."""
+    whitted_plugin.set_variant(VARIANT)
+    yield
+    if mi.variant() != VARIANT:
+        whitted_plugin.set_variant(VARIANT)
