@@ -8,9 +8,9 @@ import pytest
 
 os.environ.setdefault("DRJIT_NUM_THREADS", str(os.cpu_count() or 2))
 
-import mitsuba as mi  # noqa: E402
+import mitsuba as mi
 
-import whitted_plugin  # noqa: E402
+import whitted_plugin
 
 VARIANT = "llvm_ad_rgb"
 

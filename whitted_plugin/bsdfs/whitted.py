@@ -6,7 +6,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .. import optics
-from ..props import read_texture
+from ..props import constant_texture, read_texture
 
 
 def define() -> type:
@@ -62,6 +62,10 @@ def define() -> type:
             super().__init__(props)
             self.c_r = read_texture(props, "diffuse_reflectance", 0.5)
             self.c_p = read_texture(props, "specular_reflectance", None)
+            if self.c_p is None and not self.c_r.is_spatially_varying():
+                # The seed's rule c_p = 1 - max(c_r), fixed once for a constant c_r.
+                c_r = self.c_r.eval(dr.zeros(mi.SurfaceInteraction3f))
+                self.c_p = constant_texture(max(0.0, 1.0 - float(dr.max(c_r)[0])))
             self.k_s = read_texture(props, "reflectivity", 0.0)
             self.k_t = read_texture(props, "transmittance", 0.0)
             self.exponent = float(props.get("exponent", 32.0))
@@ -99,10 +103,10 @@ def define() -> type:
         def _highlight_colour(self, si, active):
             if self.c_p is not None:
                 return self.c_p.eval(si, active)
-            return 1.0 - dr.max(self.c_r.eval(si, active))
+            return mi.Color3f(1.0 - dr.max(self.c_r.eval(si, active)))
 
         def _delta_weights(self, si, active):
-            """Mirror weight R, refraction weight T, relative index n_i/n_t and the TIR mask."""
+            """Mirror weight R, refraction weight T and the relative index n_i/n_t at the interaction."""
             cos_i = mi.Frame3f.cos_theta(si.wi)
             eta_rel = dr.select(cos_i > 0, 1.0 / self.eta, self.eta)
             tir = 1.0 - dr.square(eta_rel) * (1.0 - dr.square(cos_i)) < 0.0
@@ -114,7 +118,7 @@ def define() -> type:
             else:
                 R = dr.select(tir, k_s + k_t, k_s)
                 T = dr.select(tir, 0.0, k_t)
-            return R, T, eta_rel, tir
+            return R, T, eta_rel
 
         def _smooth(self, ctx, si, wo, active):
             """Value (with the cosine) and the two smooth lobes' unnormalised selection weights."""
@@ -156,7 +160,7 @@ def define() -> type:
 
         def _lobe_probs(self, ctx, si, active):
             w_d, w_g = self._smooth_probs(ctx, si, active)
-            R, T, eta_rel, tir = self._delta_weights(si, active)
+            R, T, eta_rel = self._delta_weights(si, active)
             w_r = mi.Float(0.0)
             w_t = mi.Float(0.0)
             if self._enabled(ctx, "mirror", mi.BSDFFlags.DeltaReflection):

@@ -17,7 +17,8 @@ def parse_resolution(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"bad resolution {text!r}: expected WIDTHxHEIGHT, e.g. 640x480") from None
     if w < 1 or h < 1 or w * h > 2**28:
-        raise argparse.ArgumentTypeError(f"bad resolution {text!r}: each side must be >= 1 and the image <= 2^28 pixels")
+        raise argparse.ArgumentTypeError(
+            f"bad resolution {text!r}: each side must be >= 1 and the image at most 2^28 pixels")
     return w, h
 
 
@@ -60,11 +61,10 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .main import UsageError
-
     # Validate everything cheap before loading Mitsuba and the scene.
     from ..imageio import check_output_path, write_image
     from ..integrators.whitted import parse_aovs
+    from .main import UsageError
 
     try:
         out = check_output_path(args.output)

@@ -6,7 +6,6 @@ follow them; a hash of the sample's slot and the position in the tree can.
 
 from __future__ import annotations
 
-import drjit as dr
 import mitsuba as mi
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import drjit as dr
 import mitsuba as mi
 
-from .lights import LightTable, Lighting
+from .lights import Lighting, LightTable
 
 
 @dataclass

@@ -71,7 +71,8 @@ def define() -> type:
            - Hide emitters (and the environment) seen directly by the camera. (Default: false)
          * - aovs
            - |string|
-           - Comma-separated extra channels: ``depth`` (distance to the first hit, 0 on a miss),
+           - Comma-separated extra channels: ``depth`` (distance from the camera to the first hit
+             along the eye ray, 0 on a miss),
              ``normal`` (its world-space shading normal), ``albedo`` (its diffuse reflectance),
              ``rays`` (rays cast for the pixel, all samples and shadow rays included). (Default: none)
 
@@ -145,6 +146,10 @@ def define() -> type:
                 film.prepare(self.aov_names())
                 primary = sample_primary_rays(sensor, sampler, spp)
                 result = self.trace(scene, primary.ray, int(seed), progress)
+                # Cameras start rays on the near-clip plane: measure depth from the camera instead.
+                eye = mi.Point3f(sensor.world_transform().translation())
+                near = dr.dot(primary.ray.o - eye, primary.ray.d)
+                result.depth = dr.select(result.depth > 0, result.depth + near, 0.0)
                 self.last_ray_count = self._count(result.rays)
                 block = film.create_block()
                 splat(film, block, primary, result.L, result.valid, self._aov_values(result, spp))
