@@ -1,0 +1,1 @@
+"""The validation suite: closed-form, Mitsuba and Blender references for the Whitted renderer."""

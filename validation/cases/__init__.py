@@ -1,0 +1,1 @@
+"""The validation cases, in suite order."""
