@@ -1,0 +1,431 @@
+"""Geometry: ``Mesh`` and the implicit prims to triangle meshes, ``Sphere`` to Mitsuba's sphere.
+
+:func:`mesh_arrays` reads a ``UsdGeom.Mesh`` into plain numpy arrays (:class:`MeshArrays`) and
+:func:`triangulate` turns those into Mitsuba-ready :class:`TriMesh` parts, one per material
+(GeomSubsets of family ``materialBind``). Faces are fan-triangulated; faces with fewer than three
+vertices, ``holeIndices`` and zero-area triangles are dropped; ``leftHanded`` orientation and a
+mirroring transform flip the winding. Primvars (``primvars:normals`` before ``normals``, ``st``,
+``displayColor``) are expanded per face corner in every interpolation, and vertices are split
+only when some primvar is per face or per face-vertex. With no normals a ``subdivisionScheme =
+"none"`` mesh renders faceted; a subdivision surface renders as its control cage with smooth
+vertex normals (one warning).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Usd, UsdGeom, UsdShade
+
+from .stage import Context, uniform_scale
+
+SEGMENTS = 48  # around the axis of tessellated cylinders, cones and capsules
+
+
+@dataclass
+class Primvar:
+    values: np.ndarray  # (k, c)
+    interpolation: str  # constant, uniform, vertex, varying, faceVarying
+
+
+@dataclass
+class MeshArrays:
+    """A polygon mesh as authored (scene units, local space)."""
+
+    points: np.ndarray  # (n, 3)
+    counts: np.ndarray  # (faces,)
+    indices: np.ndarray  # (sum counts,)
+    left_handed: bool = False
+    holes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    normals: Primvar | None = None
+    st: Primvar | None = None
+    color: Primvar | None = None
+    smooth: bool = False  # no normals authored but the surface is smooth (subdivision, tessellation)
+
+
+@dataclass
+class TriMesh:
+    """A triangle mesh in world metres (or prototype space), ready for ``mi.Mesh``."""
+
+    positions: np.ndarray  # (v, 3) float32
+    faces: np.ndarray  # (f, 3) uint32
+    normals: np.ndarray | None = None
+    texcoords: np.ndarray | None = None  # USD st, origin lower left (textures flip v)
+    colors: np.ndarray | None = None  # per vertex displayColor
+
+
+def _primvar(ctx: Context, api: UsdGeom.PrimvarsAPI, name: str) -> Primvar | None:
+    pv = api.GetPrimvar(name)
+    if not pv or not pv.HasValue():
+        return None
+    value = pv.ComputeFlattened(ctx.time)
+    if value is None or len(value) == 0:
+        return None
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    return Primvar(arr, str(pv.GetInterpolation()))
+
+
+def st_primvar(ctx: Context, prim: Usd.Prim, name: str = "st") -> Primvar | None:
+    """The texture coordinates ``name``, else the first ``texCoord2f`` primvar."""
+    api = UsdGeom.PrimvarsAPI(prim)
+    pv = _primvar(ctx, api, name)
+    if pv is None and name == "st":
+        for cand in api.GetPrimvarsWithValues():
+            if str(cand.GetTypeName().role) == "TextureCoordinate":
+                pv = _primvar(ctx, api, cand.GetPrimvarName())
+                break
+    return pv
+
+
+def color_primvar(ctx: Context, prim: Usd.Prim) -> Primvar | None:
+    return _primvar(ctx, UsdGeom.PrimvarsAPI(prim), "displayColor")
+
+
+def mesh_arrays(ctx: Context, prim: Usd.Prim, st_name: str = "st") -> MeshArrays | None:
+    """Read a ``UsdGeom.Mesh``; ``None`` (with a warning) when it has nothing to render."""
+    mesh = UsdGeom.Mesh(prim)
+    points = mesh.GetPointsAttr().Get(ctx.time)
+    counts = mesh.GetFaceVertexCountsAttr().Get(ctx.time)
+    indices = mesh.GetFaceVertexIndicesAttr().Get(ctx.time)
+    if not points or not counts or not indices:
+        ctx.warn("mesh", prim, "empty mesh (no points or no faces); skipped")
+        return None
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    counts = np.asarray(counts, dtype=np.int64)
+    indices = np.asarray(indices, dtype=np.int64)
+    if not np.isfinite(points).all():
+        bad = int((~np.isfinite(points).all(axis=1)).sum())
+        ctx.warn("mesh", prim, f"{bad} of {len(points)} points are NaN or infinite; mesh skipped")
+        return None
+    if counts.sum() != len(indices) or (counts < 0).any():
+        ctx.warn("mesh", prim, f"faceVertexCounts sum to {counts.sum()} but there are {len(indices)} "
+                               "faceVertexIndices; mesh skipped")
+        return None
+    if len(indices) and (indices.min() < 0 or indices.max() >= len(points)):
+        ctx.warn("mesh", prim, f"faceVertexIndices reach point {indices.max()} of {len(points)}; mesh skipped")
+        return None
+    api = UsdGeom.PrimvarsAPI(prim)
+    normals = _primvar(ctx, api, "normals")
+    if normals is None:
+        attr = mesh.GetNormalsAttr()
+        value = attr.Get(ctx.time) if attr.HasValue() else None
+        if value:
+            normals = Primvar(np.asarray(value, dtype=np.float64), str(mesh.GetNormalsInterpolation()))
+    scheme = mesh.GetSubdivisionSchemeAttr().Get()
+    smooth = False
+    if scheme != UsdGeom.Tokens.none:
+        ctx.warn("subdivision", prim, f"subdivisionScheme '{scheme}' is not subdivided: the control cage renders")
+        smooth = normals is None
+    holes = mesh.GetHoleIndicesAttr().Get(ctx.time)
+    return MeshArrays(
+        points=points, counts=counts, indices=indices,
+        left_handed=mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded,
+        holes=np.asarray(holes if holes else [], dtype=np.int64),
+        normals=normals, st=st_primvar(ctx, prim, st_name), color=color_primvar(ctx, prim), smooth=smooth,
+    )
+
+
+def material_subsets(prim: Usd.Prim) -> list[tuple[np.ndarray, Usd.Prim]]:
+    """(face indices, subset prim) for each GeomSubset of family ``materialBind``."""
+    out = []
+    for subset in UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
+        faces = subset.GetIndicesAttr().Get()
+        if faces:
+            out.append((np.asarray(faces, dtype=np.int64), subset.GetPrim()))
+    return out
+
+
+def _expand(ctx: Context, prim, pv: Primvar | None, what: str, n_faces: int, n_points: int,
+            n_corners: int, corner_face: np.ndarray, corner_point: np.ndarray) -> np.ndarray | None:
+    """A primvar as one value per face corner, or ``None`` (with a warning) if its size is wrong."""
+    if pv is None:
+        return None
+    v, interp = pv.values, pv.interpolation
+    need = {"constant": 1, "uniform": n_faces, "vertex": n_points, "varying": n_points,
+            "faceVarying": n_corners}.get(interp)
+    if need is None or len(v) < need:
+        ctx.warn(f"primvar:{what}", prim, f"{what} has {len(v)} values for interpolation '{interp}' "
+                                          f"(needs {need}); ignored")
+        return None
+    if interp == "constant":
+        return np.broadcast_to(v[:1], (n_corners, v.shape[1]))
+    if interp == "uniform":
+        return v[corner_face]
+    if interp in ("vertex", "varying"):
+        return v[corner_point]
+    return v[:n_corners]
+
+
+def triangulate(ctx: Context, prim: Usd.Prim, a: MeshArrays, matrix: np.ndarray,
+                face_groups: list[np.ndarray] | None = None) -> list[TriMesh | None]:
+    """Triangles of ``a`` transformed by ``matrix`` (4x4, to metres), one part per face group.
+
+    ``face_groups`` lists face indices per part (default: one part with every face); a part with no
+    triangles is ``None``.
+    """
+    n_faces, n_points, n_corners = len(a.counts), len(a.points), len(a.indices)
+    offsets = np.concatenate([[0], np.cumsum(a.counts)[:-1]]).astype(np.int64)
+    corner_face = np.repeat(np.arange(n_faces), a.counts)
+    valid = a.counts >= 3
+    if len(a.holes):
+        valid[a.holes[(a.holes >= 0) & (a.holes < n_faces)]] = False
+    # Fan triangulation: face f gives triangles (o, o + k, o + k + 1), k = 1 .. n - 2, o its first corner.
+    ntri = np.where(valid, a.counts - 2, 0)
+    tri_face = np.repeat(np.arange(n_faces), ntri)
+    first = np.concatenate([[0], np.cumsum(ntri)[:-1]])
+    k = np.arange(len(tri_face)) - np.repeat(first, ntri) + 1
+    c0 = offsets[tri_face]
+    c1, c2 = c0 + k, c0 + k + 1
+    flip = a.left_handed != (np.linalg.det(matrix[:3, :3]) < 0)
+    if flip:
+        c1, c2 = c2, c1
+    tris = np.stack([c0, c1, c2], axis=1)  # corner ids
+
+    corner_point = a.indices
+    pvs = {}
+    for what, pv in (("normals", a.normals), ("st", a.st), ("displayColor", a.color)):
+        pvs[what] = _expand(ctx, prim, pv, what, n_faces, n_points, n_corners, corner_face, corner_point)
+        if pvs[what] is not None and pv.interpolation in ("vertex", "varying", "constant"):
+            pvs[what] = ("point", pv)  # keep per point: no split needed
+    split = any(isinstance(v, np.ndarray) for v in pvs.values())
+
+    positions = (matrix[:3, :3] @ a.points.T).T + matrix[:3, 3]
+    normal_matrix = np.linalg.inv(matrix[:3, :3]).T
+    smooth_normals = _smooth_normals(positions, a.indices, tris, corner_point) if a.smooth else None
+
+    def per_point(what):
+        v = pvs[what]
+        if v is None:
+            return None
+        if isinstance(v, tuple):
+            pv = v[1]
+            return np.broadcast_to(pv.values[:1], (n_points, pv.values.shape[1])) \
+                if pv.interpolation == "constant" else pv.values[:n_points]
+        return None
+
+    parts = []
+    groups = face_groups if face_groups is not None else [None]
+    for group in groups:
+        sel = tris if group is None else tris[np.isin(tri_face, group)]
+        if len(sel) == 0:
+            parts.append(None)
+            continue
+        if split:
+            used, inv = np.unique(sel.ravel(), return_inverse=True)
+            faces = inv.reshape(-1, 3)
+            pos = positions[corner_point[used]]
+
+            def take(what, used=used):
+                v = pvs[what]
+                if v is None:
+                    return None
+                if isinstance(v, tuple):
+                    pp = per_point(what)
+                    return pp[corner_point[used]]
+                return v[used]
+
+            normals, st, col = take("normals"), take("st"), take("displayColor")
+            if smooth_normals is not None:
+                normals = smooth_normals[corner_point[used]]
+                smooth_world = True
+            else:
+                smooth_world = False
+        else:
+            used, inv = np.unique(corner_point[sel.ravel()], return_inverse=True)
+            faces = inv.reshape(-1, 3)
+            pos = positions[used]
+            normals = per_point("normals")
+            normals = normals[used] if normals is not None else None
+            st = per_point("st")
+            st = st[used] if st is not None else None
+            col = per_point("displayColor")
+            col = col[used] if col is not None else None
+            smooth_world = smooth_normals is not None
+            if smooth_world:
+                normals = smooth_normals[used]
+        if normals is not None and not smooth_world:
+            normals = normals[:, :3] @ normal_matrix.T
+        if normals is not None:
+            length = np.linalg.norm(normals, axis=1, keepdims=True)
+            ok = (length[:, 0] > 0) & np.isfinite(length[:, 0])
+            normals = np.where(ok[:, None], normals / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
+        # Zero-area triangles have no normal: drop them.
+        e1 = pos[faces[:, 1]] - pos[faces[:, 0]]
+        e2 = pos[faces[:, 2]] - pos[faces[:, 0]]
+        area = np.linalg.norm(np.cross(e1, e2), axis=1)
+        keep = area > 1e-12 * max(1.0, float(np.abs(pos).max()) ** 2)
+        if not keep.all():
+            faces = faces[keep]
+            if len(faces) == 0:
+                parts.append(None)
+                continue
+        parts.append(TriMesh(
+            positions=pos.astype(np.float32), faces=faces.astype(np.uint32),
+            normals=None if normals is None else normals.astype(np.float32),
+            texcoords=None if st is None else np.asarray(st)[:, :2].astype(np.float32),
+            colors=None if col is None else np.asarray(col)[:, :3].astype(np.float32),
+        ))
+    return parts
+
+
+def _smooth_normals(positions, indices, tris, corner_point) -> np.ndarray:
+    """Area-weighted vertex normals (world space) for meshes that should look smooth."""
+    p = corner_point[tris]
+    n = np.cross(positions[p[:, 1]] - positions[p[:, 0]], positions[p[:, 2]] - positions[p[:, 0]])
+    acc = np.zeros_like(positions)
+    for j in range(3):
+        np.add.at(acc, p[:, j], n)
+    length = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.where(length > 0, acc / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
+
+
+def to_mitsuba(name: str, tm: TriMesh, bsdf=None, emitter=None):
+    """An ``mi.Mesh`` from a :class:`TriMesh`, with its BSDF and area emitter attached."""
+    import mitsuba as mi
+
+    props = mi.Properties()
+    if bsdf is not None:
+        props["bsdf"] = bsdf
+    if emitter is not None:
+        props["emitter"] = emitter
+    mesh = mi.Mesh(name, len(tm.positions), len(tm.faces), props=props,
+                   has_vertex_normals=tm.normals is not None, has_vertex_texcoords=tm.texcoords is not None)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(tm.positions.ravel())
+    params["faces"] = mi.UInt32(tm.faces.ravel())
+    if tm.normals is not None:
+        params["vertex_normals"] = mi.Float(tm.normals.ravel())
+    if tm.texcoords is not None:
+        params["vertex_texcoords"] = mi.Float(tm.texcoords.ravel())
+    params.update()
+    if tm.colors is not None:
+        mesh.add_attribute("vertex_color", 3, mi.Float(tm.colors.ravel()))
+    return mesh
+
+
+# --- implicit prims --------------------------------------------------------------------------------------
+
+
+def _axis_matrix(axis: str) -> np.ndarray:
+    """A rotation taking local +Z to ``axis`` (the generators below build along Z)."""
+    if axis == "X":
+        return np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    if axis == "Y":
+        return np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]])
+    return np.eye(3)
+
+
+def _get(prim: Usd.Prim, name: str, time, default):
+    attr = prim.GetAttribute(name)
+    if attr and attr.HasValue():
+        v = attr.Get(time)
+        if v is not None:
+            return v
+    return default
+
+
+def _revolve(profile: list[tuple[float, float]], smooth: bool, bottom: float | None = None,
+             top: float | None = None) -> MeshArrays:
+    """A surface of revolution about Z through (radius, z) rings (bottom to top), quads between
+    rings, closed by triangle fans at the poles (0, 0, ``bottom``) and (0, 0, ``top``) when given.
+    Faces wind counter-clockwise seen from outside."""
+    n = SEGMENTS
+    phi = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    rings = [np.stack([r * np.cos(phi), r * np.sin(phi), np.full(n, z)], axis=1) for r, z in profile]
+    points = np.concatenate(rings)
+    j = np.arange(n)
+    jn = (j + 1) % n
+    counts, indices = [], []
+    for i in range(len(profile) - 1):
+        a, b = i * n, (i + 1) * n
+        indices.append(np.stack([a + j, a + jn, b + jn, b + j], axis=1).ravel())
+        counts.append(np.full(n, 4))
+    if bottom is not None:
+        pole = len(points)
+        points = np.concatenate([points, [[0.0, 0.0, bottom]]])
+        indices.append(np.stack([np.full(n, pole), jn, j], axis=1).ravel())
+        counts.append(np.full(n, 3))
+    if top is not None:
+        pole, a = len(points), (len(profile) - 1) * n
+        points = np.concatenate([points, [[0.0, 0.0, top]]])
+        indices.append(np.stack([np.full(n, pole), a + j, a + jn], axis=1).ravel())
+        counts.append(np.full(n, 3))
+    return MeshArrays(points, np.concatenate(counts), np.concatenate(indices), smooth=smooth)
+
+
+def _disk(r: float, z: float, up: bool) -> MeshArrays:
+    n = SEGMENTS
+    phi = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    points = np.concatenate([[[0.0, 0.0, z]], np.stack([r * np.cos(phi), r * np.sin(phi), np.full(n, z)], 1)])
+    j = np.arange(n)
+    tris = np.stack([np.zeros(n, int), 1 + j, 1 + (j + 1) % n], axis=1)
+    if not up:
+        tris = tris[:, [0, 2, 1]]
+    return MeshArrays(points, np.full(n, 3), tris.ravel())
+
+
+def implicit_arrays(ctx: Context, prim: Usd.Prim) -> list[MeshArrays]:
+    """Tessellations of ``Cube``, ``Cylinder``, ``Cone``, ``Capsule``, ``Plane`` and a ``Sphere``
+    that cannot be Mitsuba's analytic sphere, in local space; smooth pieces get smooth normals."""
+    t = ctx.time
+    kind = prim.GetTypeName()
+    axis = str(_get(prim, "axis", t, "Z"))
+    parts: list[MeshArrays] = []
+    if kind == "Cube":
+        h = float(_get(prim, "size", t, 2.0)) / 2
+        c = np.array([[x, y, z] for z in (-h, h) for y in (-h, h) for x in (-h, h)], dtype=np.float64)
+        quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+        parts.append(MeshArrays(c, np.full(6, 4), np.array(quads).ravel()))
+        axis = "Z"
+    elif kind == "Sphere":
+        r = float(_get(prim, "radius", t, 1.0))
+        theta = np.linspace(math.pi, 0, SEGMENTS // 2 + 1)[1:-1]
+        parts.append(_revolve([(r * math.sin(a), r * math.cos(a)) for a in theta], True, -r, r))
+        axis = "Z"
+    elif kind in ("Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1"):
+        h = float(_get(prim, "height", t, 2.0)) / 2
+        r = float(_get(prim, "radius", t, 1.0))
+        r_top = float(_get(prim, "radiusTop", t, r)) if kind.endswith("_1") else r
+        r_bot = float(_get(prim, "radiusBottom", t, r)) if kind.endswith("_1") else r
+        if kind == "Cone":
+            r_top, r_bot = 0.0, r
+        if kind.startswith("Capsule"):
+            rings = []
+            k = SEGMENTS // 4
+            for i in range(1, k + 1):  # bottom hemisphere, pole excluded
+                a = math.pi / 2 * i / k
+                rings.append((r_bot * math.sin(a), -h - r_bot * math.cos(a)))
+            for i in range(k, 0, -1):
+                a = math.pi / 2 * i / k
+                rings.append((r_top * math.sin(a), h + r_top * math.cos(a)))
+            parts = [_revolve(rings, True, -h - r_bot, h + r_top)]
+        else:
+            side = _revolve([(r_bot, -h), (max(r_top, 1e-9 if kind == "Cone" else r_top), h)], smooth=True)
+            parts = [side]
+            if r_bot > 0:
+                parts.append(_disk(r_bot, -h, up=False))
+            if r_top > 0 and kind != "Cone":
+                parts.append(_disk(r_top, h, up=True))
+    elif kind == "Plane":
+        w = float(_get(prim, "width", t, 2.0)) / 2
+        length = float(_get(prim, "length", t, 2.0)) / 2
+        pts = np.array([[-w, -length, 0], [w, -length, 0], [w, length, 0], [-w, length, 0]], dtype=np.float64)
+        parts.append(MeshArrays(pts, np.array([4]), np.arange(4)))
+    rot = _axis_matrix(axis)
+    for p in parts:
+        p.points = p.points @ rot.T
+    return parts
+
+
+def sphere_dict(ctx: Context, prim: Usd.Prim, matrix: np.ndarray) -> dict | None:
+    """Mitsuba's analytic sphere when ``matrix`` is a similarity; ``None`` otherwise."""
+    scale, similar = uniform_scale(matrix)
+    if not similar:
+        return None
+    r = float(_get(prim, "radius", ctx.time, 1.0))
+    center = matrix[:3, 3]
+    return {"type": "sphere", "center": center.tolist(), "radius": abs(r) * scale}

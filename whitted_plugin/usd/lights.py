@@ -1,0 +1,211 @@
+"""Lights: UsdLux to Mitsuba emitters, in the units of the UsdLux clarification proposal.
+
+Emitted radiance is L = intensity x 2^exposure x color (x the blackbody colour when
+``enableColorTemperature``); with ``normalize`` on, area lights divide L by their world-space
+area. ``SphereLight`` with ``treatAsPoint`` (or radius 0) becomes a ``point`` light of the same
+radiant intensity as the sphere it stands for (normalized: flux pi I 2^E, so I 2^E / 4 W/sr; not
+normalized: L pi r^2), and a ``spot`` when ``ShapingAPI`` narrows its cone. A ``DistantLight``
+gives irradiance E = L when normalized, else L times its solid angle 2 pi (1 - cos(angle / 2)).
+Lights emit along their local -Z. Attribute names without the ``inputs:`` prefix (files written
+before UsdLux 21.05) are read when the prefixed one is not authored.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pxr import Sdf, Usd, UsdLux
+
+from .materials import rgb
+from .stage import Context, rigid, uniform_scale
+
+LIGHT_TYPES = ("SphereLight", "DistantLight", "RectLight", "DiskLight", "CylinderLight", "DomeLight",
+               "DomeLight_1")
+TURN_Z_TO_MINUS_Z = np.diag([1.0, -1.0, -1.0, 1.0])  # Mitsuba shapes emit along +Z, USD lights along -Z
+
+
+def light_input(prim: Usd.Prim, name: str, time, default=None):
+    """``inputs:name``, else the legacy ``name``, else the schema fallback, else ``default``."""
+    attr = prim.GetAttribute(f"inputs:{name}")
+    if attr and attr.HasAuthoredValue():
+        return attr.Get(time)
+    legacy = prim.GetAttribute(name)
+    if legacy and legacy.HasAuthoredValue():
+        return legacy.Get(time)
+    if attr and attr.HasValue():
+        return attr.Get(time)
+    return default
+
+
+def radiance(ctx: Context, prim: Usd.Prim) -> np.ndarray:
+    """L = intensity 2^exposure color (colour temperature applied when enabled), before normalize."""
+    t = ctx.time
+    intensity = float(light_input(prim, "intensity", t, 1.0))
+    exposure = float(light_input(prim, "exposure", t, 0.0))
+    color = np.array(light_input(prim, "color", t, (1.0, 1.0, 1.0)), dtype=np.float64)
+    if bool(light_input(prim, "enableColorTemperature", t, False)):
+        kelvin = float(light_input(prim, "colorTemperature", t, 6500.0))
+        color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(kelvin))
+    return intensity * 2.0 ** exposure * color
+
+
+def _normalize(prim, ctx) -> bool:
+    return bool(light_input(prim, "normalize", ctx.time, False))
+
+
+def _spectrum(v: np.ndarray) -> dict:
+    return rgb([float(c) for c in v])
+
+
+def _transform(m: np.ndarray):
+    import mitsuba as mi
+
+    return mi.ScalarTransform4f(m.tolist())
+
+
+def is_light(prim: Usd.Prim) -> bool:
+    return prim.GetTypeName() in LIGHT_TYPES or (prim.HasAPI(UsdLux.LightAPI) and prim.IsA(UsdLux.BoundableLightBase)) \
+        or prim.IsA(UsdLux.NonboundableLightBase) or prim.IsA(UsdLux.BoundableLightBase)
+
+
+def translate_light(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
+    """Mitsuba emitters (or emissive shapes) for a UsdLux light prim, as (kind, dictionary)."""
+    kind = prim.GetTypeName()
+    t = ctx.time
+    world = ctx.world(prim)
+    L = radiance(ctx, prim)
+    scale, similar = uniform_scale(world)
+    if kind == "SphereLight":
+        r = float(light_input(prim, "radius", t, 0.5)) * scale
+        point = bool(prim.GetAttribute("treatAsPoint").Get()) if prim.HasAttribute("treatAsPoint") else False
+        shaped = prim.HasAPI(UsdLux.ShapingAPI) or prim.HasAttribute("inputs:shaping:cone:angle") \
+            or prim.HasAttribute("shaping:cone:angle")
+        cone = float(light_input(prim, "shaping:cone:angle", t, 90.0 if not shaped else 90.0))
+        if _normalize(prim, ctx):
+            intensity = L / 4.0  # flux pi I; a point of flux Phi has intensity Phi / (4 pi)
+        else:
+            intensity = L * math.pi * r * r
+        if shaped and cone < 90.0:
+            softness = float(min(max(light_input(prim, "shaping:cone:softness", t, 0.0), 0.0), 1.0))
+            direction = -world[:3, 2] / max(np.linalg.norm(world[:3, 2]), 1e-30)
+            frame = rigid(world) @ TURN_Z_TO_MINUS_Z
+            if r > 0 and not point:
+                ctx.warn("light", prim, "a shaped SphereLight renders as a point spot light (radius ignored)")
+            if float(light_input(prim, "shaping:focus", t, 0.0)) != 0:
+                ctx.warn("light", prim, "shaping:focus is ignored")
+            del direction
+            return [("emitter", {
+                "type": "spot", "intensity": _spectrum(intensity), "to_world": _transform(frame),
+                "cutoff_angle": cone, "beam_width": max(cone * (1.0 - softness), 1e-3),
+            })]
+        if shaped and cone < 180.0:
+            ctx.warn("light", prim, f"a cone of {cone} degrees (wider than a hemisphere) is ignored")
+        if point or r <= 0:
+            if not np.any(intensity > 0):
+                ctx.warn("light", prim, "zero-area SphereLight without normalize emits nothing; skipped")
+                return []
+            return [("emitter", {"type": "point", "intensity": _spectrum(intensity),
+                                 "position": world[:3, 3].tolist()})]
+        if not similar:
+            ctx.warn("light", prim, "non-uniform scale on a SphereLight: its mean scale is used")
+        Le = L / (4 * math.pi * r * r) if _normalize(prim, ctx) else L
+        return [("shape", {"type": "sphere", "center": world[:3, 3].tolist(), "radius": r,
+                           "emitter": {"type": "area", "radiance": _spectrum(Le)}})]
+    if kind == "DistantLight":
+        angle = float(light_input(prim, "angle", t, 0.53))
+        if _normalize(prim, ctx) or angle <= 0:
+            E = L
+        else:
+            E = L * 2 * math.pi * (1 - math.cos(math.radians(angle) / 2))
+        direction = -world[:3, 2]
+        n = np.linalg.norm(direction)
+        if not n > 0:
+            ctx.warn("light", prim, "DistantLight has a degenerate transform; skipped")
+            return []
+        return [("emitter", {"type": "directional", "irradiance": _spectrum(E),
+                             "direction": (direction / n).tolist()})]
+    if kind in ("RectLight", "DiskLight", "CylinderLight"):
+        return _area_light(ctx, prim, kind, world, L)
+    if kind in ("DomeLight", "DomeLight_1"):
+        return _dome(ctx, prim, kind, world, L)
+    ctx.warn("light", prim, f"light type '{kind}' is not supported; skipped")
+    return []
+
+
+def _area_light(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
+    t = ctx.time
+    ax = [float(np.linalg.norm(world[:3, i])) for i in range(3)]
+    frame = rigid(world)
+    if kind == "RectLight":
+        w, h = float(light_input(prim, "width", t, 1.0)), float(light_input(prim, "height", t, 1.0))
+        area = w * ax[0] * h * ax[1]
+        shape = {"type": "rectangle",
+                 "to_world": _transform(frame @ TURN_Z_TO_MINUS_Z @ np.diag([w * ax[0] / 2, h * ax[1] / 2, 1, 1]))}
+        if light_input(prim, "texture:file", t, None):
+            ctx.warn("light", prim, "RectLight texture is not supported; its colour is used")
+    elif kind == "DiskLight":
+        r = float(light_input(prim, "radius", t, 0.5))
+        area = math.pi * r * r * ax[0] * ax[1]
+        shape = {"type": "disk",
+                 "to_world": _transform(frame @ TURN_Z_TO_MINUS_Z @ np.diag([r * ax[0], r * ax[1], 1, 1]))}
+    else:
+        r, length = float(light_input(prim, "radius", t, 0.5)), float(light_input(prim, "length", t, 1.0))
+        rr = r * (ax[1] + ax[2]) / 2
+        ll = length * ax[0]
+        area = 2 * math.pi * rr * ll
+        x = frame[:3, 0]
+        c = frame[:3, 3]
+        shape = {"type": "cylinder", "p0": (c - x * ll / 2).tolist(), "p1": (c + x * ll / 2).tolist(), "radius": rr}
+        if prim.HasAttribute("treatAsLine") and prim.GetAttribute("treatAsLine").Get():
+            ctx.warn("light", prim, "treatAsLine is ignored: the cylinder renders")
+    if not area > 0 or not np.isfinite(area):
+        ctx.warn("light", prim, f"{kind} has zero area; skipped")
+        return []
+    if prim.HasAPI(UsdLux.ShapingAPI):
+        ctx.warn("light", prim, f"ShapingAPI on a {kind} is ignored")
+    Le = L / area if _normalize(prim, ctx) else L
+    shape["emitter"] = {"type": "area", "radiance": _spectrum(Le)}
+    return [("shape", shape)]
+
+
+def _dome(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
+    import mitsuba as mi
+
+    frame = rigid(world)
+    frame[:3, 3] = 0
+    if kind == "DomeLight_1":
+        pole = str(prim.GetAttribute("poleAxis").Get() or "scene") if prim.HasAttribute("poleAxis") else "scene"
+        if pole == "Z" or (pole == "scene" and ctx.up_axis == "Z"):
+            # The latlong map's pole is its local +Y: turn it onto +Z (rotate +90 degrees about X).
+            frame = frame @ np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+    tex = light_input(prim, "texture:file", ctx.time, None)
+    fmt = str(light_input(prim, "texture:format", ctx.time, "automatic"))
+    if isinstance(tex, Sdf.AssetPath) and tex.path:
+        path = tex.resolvedPath
+        if fmt not in ("automatic", "latlong"):
+            ctx.warn("light", prim, f"dome texture format '{fmt}' is not supported; a constant dome renders")
+        elif not path:
+            ctx.warn("texture", prim, f"dome texture '{tex.path}' not found; a constant dome renders")
+        else:
+            try:
+                bmp = mi.Bitmap(path)
+                bmp = bmp.convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32, srgb_gamma=False)
+                arr = np.array(bmp, dtype=np.float32) * L.astype(np.float32)
+                return [("environment", {"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(arr)),
+                                         "to_world": _transform(frame)})]
+            except Exception as e:  # an unreadable image must not stop the load
+                ctx.warn("texture", prim, f"dome texture '{tex.path}' cannot be read "
+                                          f"({str(e).splitlines()[-1][:120]}); a constant dome renders")
+    return [("environment", {"type": "constant", "radiance": _spectrum(L)})]
+
+
+def mesh_light_radiance(ctx: Context, prim: Usd.Prim, area: float) -> dict | None:
+    """``MeshLightAPI`` (or LightAPI on a gprim): the radiance of the area emitter it makes."""
+    L = radiance(ctx, prim)
+    if _normalize(prim, ctx):
+        if not area > 0:
+            ctx.warn("light", prim, "mesh light has zero area; skipped")
+            return None
+        L = L / area
+    return _spectrum(L)
