@@ -1,0 +1,171 @@
+"""The depsgraph-to-USD writer: what the engine renders and what File > Export writes.
+
+It reads only the evaluated depsgraph it is given (never ``bpy.context``, never an operator), so it
+is safe in a final render, which Blender runs off the main thread. One translator module per kind
+of data, as hdmitsuba's ``usd_mitsuba`` reads them back: :mod:`.mesh`, :mod:`.camera`,
+:mod:`.light`, :mod:`.material`, :mod:`.world`; this module walks the depsgraph and drives them.
+
+The stage is Z-up with ``metersPerUnit`` = the scene's unit scale, everything under ``/root``,
+materials under ``/root/_materials``. Light intensities follow the UsdLux clarification proposal so
+that a Blender light renders as bright as in Cycles (see :mod:`.light`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdRender
+
+from . import camera, light, material, mesh, world
+from .names import NameTable
+
+MESH_TYPES = {"MESH", "CURVE", "CURVES_LEGACY", "SURFACE", "META", "FONT"}
+
+
+@dataclass
+class Summary:
+    """What was written, for update_stats and the export operator's report."""
+
+    path: str = ""
+    meshes: int = 0
+    instances: int = 0
+    lights: int = 0
+    materials: int = 0
+    camera: str | None = None
+    resolution: tuple[int, int] = (0, 0)
+    crop: tuple[int, int, int, int] | None = None  # x, y (from the top), width, height in pixels
+    meters_per_unit: float = 1.0
+    warnings: list[str] = field(default_factory=list)
+
+
+def render_size(render) -> tuple[int, int]:
+    """Blender's render size: resolution times percentage (truncated, as Blender does)."""
+    pct = render.resolution_percentage
+    return max(1, int(render.resolution_x * pct / 100)), max(1, int(render.resolution_y * pct / 100))
+
+
+def border_window(render, size: tuple[int, int]) -> tuple[int, int, int, int] | None:
+    """The render border as a pixel window (x, y from the top, width, height); None when unused."""
+    if not render.use_border:
+        return None
+    w, h = size
+    x0, x1 = int(render.border_min_x * w), int(render.border_max_x * w)
+    y0, y1 = int(render.border_min_y * h), int(render.border_max_y * h)  # from the bottom
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return x0, h - y1, x1 - x0, y1 - y0
+
+
+def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = None,
+                camera_object=None, is_preview: bool = False) -> Summary:
+    """Write the evaluated scene of ``depsgraph`` to a USD file at ``path``.
+
+    ``resolution`` defaults to the scene's render size; ``camera_object`` to the scene camera.
+    """
+    scene = depsgraph.scene
+    stage = Usd.Stage.CreateNew(str(path))
+    summary = write_to_stage(depsgraph, stage, resolution=resolution or render_size(scene.render),
+                             camera_object=camera_object or scene.camera, is_preview=is_preview)
+    stage.GetRootLayer().Save()
+    summary.path = str(path)
+    return summary
+
+
+def write_to_stage(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_preview=False) -> Summary:
+    scene = depsgraph.scene
+    mpu = float(scene.unit_settings.scale_length) or 1.0
+    summary = Summary(resolution=tuple(resolution), meters_per_unit=mpu)
+    summary.crop = None if is_preview else border_window(scene.render, resolution)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, mpu)
+    root = UsdGeom.Xform.Define(stage, "/root")
+    stage.SetDefaultPrim(root.GetPrim())
+    stage.SetMetadata("comment", "Written by the Whitted render add-on for Blender")
+    names = NameTable()
+    materials = material.MaterialWriter(stage, "/root/_materials", names)
+    protos = Sdf.Path("/root/_prototypes")
+
+    # Blender hands out temporary objects for instances, valid only while the iterator is on them:
+    # so count first (which geometry is drawn more than once becomes an instanced prototype), then
+    # write during a second iteration.
+    uses: dict[tuple, int] = {}
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type in MESH_TYPES and _visible(inst, obj):
+            key = mesh.geometry_key(obj)
+            uses[key] = uses.get(key, 0) + 1
+
+    written: dict[tuple, Sdf.Path | None] = {}
+    light_scale = mpu * mpu  # Cycles' light falloff is in scene units; USD's in metres
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if not (obj.type in MESH_TYPES or obj.type == "LIGHT") or not _visible(inst, obj):
+            continue
+        matrix = inst.matrix_world
+        base = names.unique(f"/root/{names.clean(obj.name)}")
+        if obj.type == "LIGHT":
+            if light.write(stage, base, obj, matrix, light_scale, summary.warnings):
+                summary.lights += 1
+            continue
+        key = mesh.geometry_key(obj)
+        if uses[key] > 1:
+            if key not in written:
+                if not stage.GetPrimAtPath(protos):
+                    stage.CreateClassPrim(protos)
+                proto_path = names.unique(f"{protos}/{names.clean(obj.name)}")
+                ok = mesh.write(stage, proto_path, obj, depsgraph, materials, summary.warnings)
+                written[key] = Sdf.Path(proto_path) if ok else None
+                summary.meshes += bool(ok)
+            if written[key] is None:
+                continue
+            xf = UsdGeom.Xform.Define(stage, base)
+            _set_matrix(xf, matrix)
+            xf.GetPrim().GetReferences().AddInternalReference(written[key])
+            xf.GetPrim().SetInstanceable(True)
+            summary.instances += 1
+        else:
+            xf = UsdGeom.Xform.Define(stage, base)
+            _set_matrix(xf, matrix)
+            if mesh.write(stage, f"{base}/mesh", obj, depsgraph, materials, summary.warnings):
+                summary.meshes += 1
+        original = obj.original if obj.original is not None else obj
+        xf.GetPrim().CreateAttribute("userProperties:blender:object_name",
+                                     Sdf.ValueTypeNames.String).Set(original.name)
+
+    if camera_object is not None:
+        cam_eval = camera_object.evaluated_get(depsgraph)
+        summary.camera = camera.write(stage, names.unique("/root/_camera"), cam_eval, scene.render, resolution, mpu)
+    else:
+        summary.warnings.append("the scene has no camera")
+    world.write(stage, "/root/world", scene.world, summary.warnings)
+    summary.materials = materials.count
+    _write_render_settings(stage, summary)
+    return summary
+
+
+def _visible(inst, obj) -> bool:
+    """The view layer's visibility has been applied by the depsgraph; honour the per-object switches."""
+    original = obj.original if obj.original is not None else obj
+    if getattr(original, "hide_render", False):
+        return False
+    if inst.is_instance and not inst.show_self:
+        return False
+    return getattr(obj, "visible_camera", True) or obj.type == "LIGHT"
+
+
+def _set_matrix(xformable: UsdGeom.Xformable, matrix) -> None:
+    xformable.AddTransformOp().Set(camera.gf_matrix(matrix))
+
+
+def _write_render_settings(stage: Usd.Stage, summary: Summary) -> None:
+    """A UsdRender.Settings prim, so that `whitted render FILE.usda` renders the same size and camera."""
+    settings = UsdRender.Settings.Define(stage, "/Render/settings")
+    settings.CreateResolutionAttr().Set(Gf.Vec2i(*(int(v) for v in summary.resolution)))
+    settings.CreatePixelAspectRatioAttr().Set(1.0)
+    if summary.camera:
+        settings.CreateCameraRel().SetTargets([Sdf.Path(summary.camera)])
+    if summary.crop is not None:
+        w, h = summary.resolution
+        x, y, cw, ch = summary.crop
+        # dataWindowNDC is (xmin, ymin, xmax, ymax) with the origin at the bottom left.
+        settings.CreateDataWindowNDCAttr().Set(Gf.Vec4f(x / w, 1 - (y + ch) / h, (x + cw) / w, 1 - y / h))
