@@ -34,7 +34,8 @@ class BackendReport:
 
 
 def _llvm_major(path: str) -> int | None:
-    m = re.search(r"LLVM[-.]?(\d+)", os.path.basename(path))
+    """Major version from a library name: libLLVM-15.so.1, libLLVM.so.19.1, libLLVM-14.0.6.so.1."""
+    m = re.search(r"libLLVM(?:-|\.so\.)(\d+)", os.path.basename(path))
     return int(m.group(1)) if m else None
 
 
@@ -42,7 +43,8 @@ def find_libllvm() -> tuple[str | None, int | None]:
     """The newest libLLVM shared library on the system (or the one DRJIT_LIBLLVM_PATH names)."""
     forced = os.environ.get("DRJIT_LIBLLVM_PATH")
     if forced:
-        return forced, _llvm_major(os.path.realpath(forced)) or _llvm_major(forced)
+        # The user's choice is trusted when its name does not tell the version.
+        return forced, _llvm_major(os.path.realpath(forced)) or _llvm_major(forced) or MIN_LLVM
     dirs = ["/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib",
             "/usr/local/lib", *glob.glob("/usr/lib/llvm-*/lib")]
     found: dict[str, int] = {}

@@ -93,7 +93,7 @@ def load_scene(path: str | Path, options: LoadOptions | None = None) -> mi.Scene
         raise SceneError(f"cannot read scene '{path}': unknown scene type '{suffix}' "
                          f"(use {', '.join(XML_SUFFIXES + USD_SUFFIXES)})")
     text = _edit_xml(path, options)
-    resolver = mi.Thread.thread().file_resolver()
+    resolver = mi.file_resolver()
     resolver.prepend(str(path.resolve().parent))
     try:
         # Parallel loading constructs Python plugins on worker threads, which corrupts Mitsuba 3.9's

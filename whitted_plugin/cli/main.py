@@ -10,10 +10,7 @@ import argparse
 import sys
 
 from . import render
-
-
-class UsageError(Exception):
-    """A mistake in how the command was called; exit status 2."""
+from .errors import UsageError
 
 
 class _Parser(argparse.ArgumentParser):

@@ -6,6 +6,7 @@ import argparse
 import time
 
 from ..scene_io import LoadOptions, SceneError, load_scene
+from .errors import UsageError
 
 SHADINGS = ("physical", "classic")
 
@@ -64,8 +65,6 @@ def run(args: argparse.Namespace) -> int:
     # Validate everything cheap before loading Mitsuba and the scene.
     from ..imageio import check_output_path, write_image
     from ..integrators.whitted import parse_aovs
-    from .main import UsageError
-
     try:
         out = check_output_path(args.output)
         aovs = parse_aovs(args.aov)
@@ -118,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     rays = integrator.last_ray_count
     if not args.quiet:
         print(f"{args.scene}: {width}x{height}, {spp} spp, {variant}, {elapsed:.2f} s, "
-              f"{rays / 1e6:.2f} M rays, {rays / elapsed / 1e6:.1f} M rays/s -> {out}")
+              f"{rays:,} rays, {rays / elapsed / 1e6:.1f} M rays/s -> {out}")
     return 0
 
 

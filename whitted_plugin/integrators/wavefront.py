@@ -1,12 +1,16 @@
-"""The recursive ray tree, traced breadth-first as a queue of live rays.
+"""The recursive ray tree, traced breadth first as a queue of live rays.
 
 Whitted's ``trace()`` recursion splits at every surface that both reflects and transmits. Traced
 as plain Python recursion in a symbolic kernel, every lane would run every branch of the 2^depth
 tree. Here the tree is walked one depth at a time instead: the queue holds only the rays that are
-alive (non-zero weight), each step intersects them, adds their local illumination to their
-sample's slot, and replaces them by their reflected, refracted and pass-through children,
-compacted with ``dr.compress``. The code of one step is the same at every depth, so Dr.Jit's kernel
-cache makes the compile time independent of ``max_depth`` after the first two depths.
+alive (non-zero weight); each step intersects them, computes their local illumination (weighted
+by their throughput), and replaces them by their mirror, refracted and pass-through children,
+compacted with ``dr.compress``. The code of one step is the same at every depth, so Dr.Jit's
+kernel cache makes the compile time independent of ``max_depth`` after the first two depths.
+
+The per-sample sums are then formed bottom-up, each ray adding its children's totals by
+*gathering* them through the child links recorded on the way down. No atomic scatter is involved,
+so the additions happen in a fixed order and the same seed gives a bit-identical image.
 """
 
 from __future__ import annotations
@@ -32,22 +36,6 @@ class TraceResult:
     rays: mi.UInt32
 
 
-def _append(parts):
-    """Concatenate (index, state) pairs: gather each state at its compressed indices, one after another."""
-    sizes = [dr.width(idx) for idx, _ in parts]
-    total = sum(sizes)
-    out = None
-    offset = 0
-    for (idx, state), size in zip(parts, sizes, strict=True):
-        if out is None:
-            out = dr.zeros(type(state), total)
-        if size:
-            dr.scatter(out, dr.gather(type(state), state, idx), dr.arange(mi.UInt32, size) + offset)
-        offset += size
-    dr.eval(out)  # the scatters leave `out` dirty: it must be evaluated before the next kernel reads it
-    return out
-
-
 class _Queue:
     """Live rays: origin, direction, throughput and the slot of the sample they belong to."""
 
@@ -60,6 +48,35 @@ def _queue_type(variant: str) -> type:
     """The queue struct with the array types of ``variant`` (Dr.Jit needs them spelled out)."""
     fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32}
     return type(f"Queue_{variant}", (_Queue,), {"DRJIT_STRUCT": fields})
+
+
+@dataclass
+class _Level:
+    """What one depth leaves for the bottom-up sum: each ray's own contribution and child links."""
+
+    contrib: mi.Color3f
+    cast: mi.UInt32
+    links: list  # (index of the child in the next level, mask of rays that have that child)
+
+
+def _next_level(parts, Queue):
+    """Concatenate the children of all kinds into the next queue, and link parents to them."""
+    offset = 0
+    links, pieces = [], []
+    for live, child in parts:
+        idx = dr.compress(live)
+        n = dr.width(idx)
+        links.append((offset + dr.prefix_sum(mi.UInt32(live)), live))
+        pieces.append((idx, child, offset, n))
+        offset += n
+    if offset == 0:
+        return None, links
+    queue = dr.zeros(Queue, offset)
+    for idx, child, start, n in pieces:
+        if n:
+            dr.scatter(queue, dr.gather(Queue, child, idx), dr.arange(mi.UInt32, n) + start)
+    dr.eval(queue)  # the scatters leave it dirty: evaluate before the next kernel reads it
+    return queue, links
 
 
 class Wavefront:
@@ -75,11 +92,10 @@ class Wavefront:
     def trace(self, scene: mi.Scene, table: LightTable, ray: mi.Ray3f, seed: int, progress=None) -> TraceResult:
         n = dr.width(ray)
         seed = dr.opaque(mi.UInt32, seed)
-        L = dr.zeros(mi.Color3f, n)
-        rays = dr.zeros(mi.UInt32, n)
         Queue = _queue_type(mi.variant())
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), dr.arange(mi.UInt32, n))
-        result = None
+        levels: list[_Level] = []
+        first_hit = None
         for depth in range(self.max_depth):
             first = depth == 0
             ray_d = mi.Ray3f(queue.o, queue.d, dr.inf, ray.time if first else 0.0, ray.wavelengths)
@@ -87,7 +103,8 @@ class Wavefront:
             hit = si.is_valid()
             bsdf = si.bsdf(ray_d)
 
-            # Emission seen along the ray: area lights on hit, the environment on escape.
+            # Emission seen along the ray (area lights on a hit, the environment on escape),
+            # local illumination by shadow rays, and the ambient term.
             contrib = dr.zeros(mi.Color3f, dr.width(si))
             if not (first and self.hide_emitters):
                 contrib += si.emitter(scene).eval(si)
@@ -100,39 +117,30 @@ class Wavefront:
             cast = shadow_rays + 1
 
             if first:
-                L = contrib
-                rays = cast
-                result = TraceResult(
-                    L=None, valid=hit | (scene.environment() is not None),
-                    depth=dr.select(hit, si.t, 0.0),
-                    normal=dr.select(hit, si.sh_frame.n, 0.0),
-                    albedo=bsdf.eval_diffuse_reflectance(si, hit), rays=None)
-            else:
-                dr.scatter_add(L, contrib, queue.slot)
-                dr.scatter_add(rays, cast, queue.slot)
-
-            if depth + 1 == self.max_depth:
-                if progress is not None:
-                    dr.eval(L, rays)
-                    progress(depth, 0)
-                break
-            children = self._children(si, bsdf, ray_d, queue, hit, Queue)
-            dr.eval(L, rays, [c for _, c in children], [m for m, _ in children],
-                    result.depth, result.normal, result.albedo, result.valid)
-            parts = [(dr.compress(m), c) for m, c in children]
-            if all(dr.width(idx) == 0 for idx, _ in parts):
-                if progress is not None:
-                    progress(self.max_depth - 1, 0)
-                break
-            queue = _append(parts)
+                first_hit = (hit | (scene.environment() is not None), dr.select(hit, si.t, 0.0),
+                             dr.select(hit, si.sh_frame.n, 0.0), bsdf.eval_diffuse_reflectance(si, hit))
+            last = depth + 1 == self.max_depth
+            parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue)
+            dr.eval(contrib, cast, parts, first_hit if first else None)
+            queue, links = (None, []) if last else _next_level(parts, Queue)
+            levels.append(_Level(contrib, cast, links))
             if progress is not None:
-                progress(depth, dr.width(queue.slot))
-            del si, bsdf, children, parts
+                progress(self.max_depth - 1 if queue is None else depth, 0 if queue is None else dr.width(queue.slot))
+            del si, bsdf, parts
+            if queue is None:
+                break
 
-        dr.eval(L, rays)  # run the last depth's scatters before anyone reads the sums
-        result.L = L
-        result.rays = rays
-        return result
+        # Bottom-up: each ray's total is its own contribution plus its children's totals.
+        L, rays = levels[-1].contrib, levels[-1].cast
+        for level in reversed(levels[:-1]):
+            L_up, rays_up = level.contrib, level.cast
+            for pos, live in level.links:
+                L_up += dr.gather(mi.Color3f, L, pos, live)
+                rays_up += dr.gather(mi.UInt32, rays, pos, live)
+            L, rays = L_up, rays_up
+            dr.eval(L, rays)
+        valid, t, normal, albedo = first_hit
+        return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays)
 
     def _children(self, si, bsdf, ray, queue, hit, Queue):
         """The mirror, refracted and pass-through rays of each hit, with their live masks."""
@@ -143,8 +151,8 @@ class Wavefront:
             bs, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), active)
             beta = queue.beta * w
             live = active & (bs.pdf > 0) & (dr.max(beta) > 0)
-            child = Queue(si.spawn_ray(si.to_world(bs.wo)).o, si.to_world(bs.wo), beta, queue.slot)
-            children.append((live, child))
+            wo = si.to_world(bs.wo)
+            children.append((live, Queue(si.spawn_ray(wo).o, wo, beta, queue.slot)))
         # Null (cut-out) surfaces: the ray goes on unchanged, weighted by the null transmission.
         active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)

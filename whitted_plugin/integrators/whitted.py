@@ -85,7 +85,7 @@ def define() -> type:
 
         def __init__(self, props: mi.Properties):
             super().__init__(props)
-            if mi.is_spectral or mi.is_polarized:
+            if not mi.is_rgb or mi.is_polarized:
                 raise ValueError(f"whitted: variant {mi.variant()} is not supported; use an *_rgb variant")
             self.max_depth = int(props.get("max_depth", 8))
             if self.max_depth < 1:
