@@ -1,5 +1,5 @@
 # The two entry points of the README. Both set up what is missing first (scripts/bootstrap.sh).
-SCENE ?= usd_scenes/whitted_1980.xml
+SCENE ?= usd_scenes/whitted_1980.usda
 OUT   ?= whitted_1980.png
 
 .PHONY: render test lint setup
