@@ -6,7 +6,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .. import optics
-from ..props import constant_texture, read_texture
+from ..props import Param, read_param
 
 
 def define() -> type:
@@ -60,14 +60,14 @@ def define() -> type:
 
         def __init__(self, props: mi.Properties):
             super().__init__(props)
-            self.c_r = read_texture(props, "diffuse_reflectance", 0.5)
-            self.c_p = read_texture(props, "specular_reflectance", None)
+            self.c_r = read_param(props, "diffuse_reflectance", 0.5)
+            self.c_p = read_param(props, "specular_reflectance", None)
             if self.c_p is None and not self.c_r.is_spatially_varying():
                 # The seed's rule c_p = 1 - max(c_r), fixed once for a constant c_r.
-                c_r = self.c_r.eval(dr.zeros(mi.SurfaceInteraction3f))
-                self.c_p = constant_texture(max(0.0, 1.0 - float(dr.max(c_r)[0])))
-            self.k_s = read_texture(props, "reflectivity", 0.0)
-            self.k_t = read_texture(props, "transmittance", 0.0)
+                c_r = self.c_r.eval(dr.zeros(mi.SurfaceInteraction3f, 1))
+                self.c_p = Param(max(0.0, 1.0 - float(dr.max(c_r)[0])))
+            self.k_s = read_param(props, "reflectivity", 0.0)
+            self.k_t = read_param(props, "transmittance", 0.0)
             self.exponent = float(props.get("exponent", 32.0))
             self.eta = float(props.get("eta", 1.5))
             self.fresnel = bool(props.get("fresnel", False))
@@ -103,7 +103,7 @@ def define() -> type:
         def _highlight_colour(self, si, active):
             if self.c_p is not None:
                 return self.c_p.eval(si, active)
-            return mi.Color3f(1.0 - dr.max(self.c_r.eval(si, active)))
+            return mi.Color3f(1.0 - dr.max(self.c_r.eval(si, active)))  # c_r is a texture
 
         def _delta_weights(self, si, active):
             """Mirror weight R, refraction weight T and the relative index n_i/n_t at the interaction."""
@@ -259,11 +259,11 @@ def define() -> type:
             return mi.Color3f(0.0)
 
         def traverse(self, callback):
-            callback.put("diffuse_reflectance", self.c_r, mi.ParamFlags.Differentiable)
+            self.c_r.traverse(callback, "diffuse_reflectance")
             if self.c_p is not None:
-                callback.put("specular_reflectance", self.c_p, mi.ParamFlags.Differentiable)
-            callback.put("reflectivity", self.k_s, mi.ParamFlags.Differentiable)
-            callback.put("transmittance", self.k_t, mi.ParamFlags.Differentiable)
+                self.c_p.traverse(callback, "specular_reflectance")
+            self.k_s.traverse(callback, "reflectivity")
+            self.k_t.traverse(callback, "transmittance")
 
         def to_string(self):
             return (f"WhittedBSDF[exponent={self.exponent}, eta={self.eta}, fresnel={self.fresnel}, "
