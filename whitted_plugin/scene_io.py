@@ -96,9 +96,7 @@ def load_scene(path: str | Path, options: LoadOptions | None = None) -> mi.Scene
     resolver = mi.file_resolver()
     resolver.prepend(str(path.resolve().parent))
     try:
-        # Parallel loading constructs Python plugins on worker threads, which corrupts Mitsuba 3.9's
-        # parser state ("basic_string::_M_create" errors): load sequentially.
-        return mi.load_string(text, parallel=False)
+        return mi.load_string(text)
     except RuntimeError as e:
         raise SceneError(f"cannot load '{path}': {_first_line(e)}") from None
 
