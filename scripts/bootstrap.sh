@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 
 # 1. Debian packages, only those missing.
-debs=(libllvm19 libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libgl1)
+debs=(libllvm19 libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libgl1 chromium)
 missing=()
 for p in "${debs[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -164,7 +164,7 @@ def loglog_slope(x, y) -> tuple[float, float]:
     """Least-squares slope of log y against log x, and its standard error."""
     lx, ly = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
     A = np.stack([lx, np.ones_like(lx)], axis=1)
-    coef, res, _, _ = np.linalg.lstsq(A, ly, rcond=None)
+    coef, _res, _, _ = np.linalg.lstsq(A, ly, rcond=None)
     n = len(lx)
     if n > 2:
         resid = ly - A @ coef

@@ -13,6 +13,7 @@ looks along +z with +y up sees +x on the left of the image, as a person does).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -313,7 +314,7 @@ def octant_envmap(width: int = 64, height: int = 32) -> np.ndarray:
 def envmap_margin(d: np.ndarray, width: int, height: int, texels: float = 1.5) -> np.ndarray:
     """True where direction ``d`` is within ``texels`` texels of an octant boundary or a pole."""
     u, v = latlong_uv(d)
-    du = np.min(np.abs(((u[..., None] - np.array([0.0, 0.25, 0.5, 0.75, 1.0])))), axis=-1) * width
+    du = np.min(np.abs(u[..., None] - np.array([0.0, 0.25, 0.5, 0.75, 1.0])), axis=-1) * width
     dv = np.min(np.abs(v[..., None] - np.array([0.0, 0.5, 1.0])), axis=-1) * height
     return (du < texels) | (dv < texels + 1.0)
 
@@ -369,7 +370,7 @@ def _disk_strip(x0: float, x1: float, y0: float, y1: float, r: float) -> float:
         return sign * (S(b) - S(a))
 
     area = 0.0
-    for a, b in zip(xs[:-1], xs[1:], strict=True):
+    for a, b in itertools.pairwise(xs):
         xm = 0.5 * (a + b)
         area += clamp_integral(a, b, +1, xm) - clamp_integral(a, b, -1, xm)
     return area

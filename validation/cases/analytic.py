@@ -340,7 +340,7 @@ def glass_sphere(q: Quality) -> Outcome:
 
 def glass_bubble(q: Quality) -> Outcome:
     eta = 1.0 / 1.5
-    out, rays, topo_excl, cam = _glass(q, eta, "air bubble, eta 1/1.5 (total internal reflection ring)")
+    out, rays, _topo_excl, cam = _glass(q, eta, "air bubble, eta 1/1.5 (total internal reflection ring)")
     # Orthographic view: the ring is the annulus eta R < b < R around the sphere's image.
     centre = cam.pixel_of(np.zeros(3), q.res, q.res)
     px = 2.0 * cam.half_width / q.res

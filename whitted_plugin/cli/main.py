@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import info, render
+from . import info, render, validate
 from .errors import UsageError
 
 
@@ -25,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"whitted {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     render.add_parser(sub)
+    validate.add_parser(sub)
     info.add_parser(sub)
     return parser
 
