@@ -18,8 +18,9 @@ from validation.cases import ALL
 
 ROOT = Path(__file__).resolve().parents[2]
 KNOWN_FAILING = {
-    # The add-on's Depth pass reads camera clip_start (0.1) too far: see the case's report section.
-    "blender_cycles": "the Blender add-on's Depth pass is offset by the camera's clip_start",
+    # Seen failing: first the add-on's Depth pass was clip_start (0.1) too far; after the add-on's fix,
+    # a remaining mean depth difference of 3e-3 (99th percentile 11%) near outlines. See the report.
+    "blender_cycles": "the Blender add-on's Depth pass does not yet agree with Cycles' within 2e-3",
 }
 
 
