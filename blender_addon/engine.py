@@ -21,12 +21,9 @@ from . import backend, export, pipeline
 LAST_RENDER: dict = {}
 
 
-class WhittedRenderEngine(bpy.types.RenderEngine):
-    bl_idname = "WHITTED"
-    bl_label = "Whitted"
-    bl_use_preview = True
-    bl_use_shading_nodes_custom = False  # let artists edit Principled BSDF trees
-    bl_use_postprocess = True
+class WhittedEngineBase:
+    """The engine's behaviour, apart from its registration (a registered RenderEngine cannot be
+    subclassed again; the tests build an engine whose test_break plays the user's Escape)."""
 
     def __init__(self, *args, **kwargs):
         # Blender may make several engines per render: keep this cheap.
@@ -67,23 +64,26 @@ class WhittedRenderEngine(bpy.types.RenderEngine):
             self.update_stats("", "Writing USD")
             start = time.perf_counter()
             summary = export.write_stage(depsgraph, path, resolution=size, camera_object=camera,
-                                         is_preview=self.is_preview)
+                                         is_preview=self.is_preview,
+                                         integrator={**export.integrator_settings(settings, self.is_preview),
+                                                     "spp": settings.samples})
             LAST_RENDER["export_seconds"] = time.perf_counter() - start
-            LAST_RENDER["warnings"] = summary.warnings
-            if summary.warnings and not self.is_preview:
-                self.report({"WARNING"}, f"Whitted: {len(summary.warnings)} warning(s), the first: "
-                                         f"{summary.warnings[0]}")
+            warnings = LAST_RENDER["warnings"] = list(summary.warnings)
             stats = f"{summary.meshes} meshes, {summary.instances} instances, {summary.lights} lights"
             self.update_stats(stats, "Loading scene")
             opts = render_options(scene, settings, size, crop, summary, camera, self.is_preview)
-            scene_mi, spp = pipeline.load(path, opts, backend.variant(settings.backend))
+            scene_mi, spp = pipeline.load(path, opts, backend.variant(settings.backend), warnings)
+            if warnings and not self.is_preview:
+                self.report({"WARNING"}, f"Whitted: {len(warnings)} warning(s); the first: {warnings[0]}")
             LAST_RENDER["load_seconds"] = time.perf_counter() - start
 
             def progress(fraction, text):
+                self.progress_fraction = fraction
                 self.update_progress(fraction)
                 self.update_stats(stats, text)
 
-            frame = pipeline.render(scene_mi, spp, opts, progress, self.test_break)
+            self.progress_fraction = 0.0
+            frame = pipeline.render(scene_mi, spp, opts, progress, self.escape_pressed)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
         self._write_result(depsgraph, frame, crop or (0, 0, *size))
@@ -92,16 +92,21 @@ class WhittedRenderEngine(bpy.types.RenderEngine):
                            seconds=time.perf_counter() - start)
         self.update_stats(stats, f"Done: {frame.rays} rays in {frame.seconds:.2f} s")
 
+    def escape_pressed(self) -> bool:
+        """Blender's test_break. (A Python subclass cannot override an RNA function such as
+        test_break, so the tests, which cannot press Escape headless, override this.)"""
+        return self.test_break()
+
     def _write_result(self, depsgraph, frame, window):
         _, _, w, h = window
         result = self.begin_result(0, 0, w, h, layer=depsgraph.view_layer.name)
         try:
             layer = result.layers[0]
             layer.passes["Combined"].rect = _rect(frame.combined)
-            depth = layer.passes.find_pass("Depth", "")
+            depth = layer.passes.get("Depth")
             if depth is not None:
                 depth.rect = _rect(frame.depth[..., None])
-            normal = layer.passes.find_pass("Normal", "")
+            normal = layer.passes.get("Normal")
             if normal is not None:
                 normal.rect = _rect(frame.normal)
         except Exception:
@@ -110,18 +115,17 @@ class WhittedRenderEngine(bpy.types.RenderEngine):
         self.end_result(result)
 
 
+class WhittedRenderEngine(WhittedEngineBase, bpy.types.RenderEngine):
+    bl_idname = "WHITTED"
+    bl_label = "Whitted"
+    bl_use_preview = True
+    bl_use_shading_nodes_custom = False  # let artists edit Principled BSDF trees
+    bl_use_postprocess = True
+
+
 def render_options(scene, settings, size, crop, summary, camera, is_preview) -> pipeline.RenderOptions:
     """The pipeline's options from the scene's Whitted settings (smaller and faster for previews)."""
-    integrator = {
-        "type": "whitted",
-        "max_depth": min(settings.max_depth, 4) if is_preview else settings.max_depth,
-        "shading": settings.shading,
-        "ambient": [float(c) for c in settings.ambient],
-        "shadows": settings.shadows,
-        "area_samples": min(settings.area_samples, 4) if is_preview else settings.area_samples,
-        "hide_emitters": bool(settings.hide_emitters),
-        "aovs": "depth,normal",
-    }
+    integrator = {**export.integrator_settings(settings, is_preview), "aovs": "depth,normal"}
     rot = camera.matrix_world.to_3x3().normalized()
     return pipeline.RenderOptions(
         resolution=size, crop=crop,

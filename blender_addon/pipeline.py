@@ -76,8 +76,10 @@ def _find_sensor(scene_dict: dict) -> dict:
     raise ValueError("the USD file has no camera to render from")
 
 
-def load(usd_path: str, opts: RenderOptions, variant: str):
-    """The Mitsuba scene of a written USD file, with the film and sampler the options ask for."""
+def load(usd_path: str, opts: RenderOptions, variant: str, warnings: list | None = None):
+    """The Mitsuba scene of a written USD file, with the film and sampler the options ask for.
+
+    The reader's warnings are appended to ``warnings``."""
     import mitsuba as mi
 
     import whitted_plugin
@@ -85,7 +87,10 @@ def load(usd_path: str, opts: RenderOptions, variant: str):
     whitted_plugin.set_variant(variant)
     from whitted_plugin import usd
 
-    scene_dict = usd.scene_dict(str(usd_path), resolution=tuple(opts.resolution), integrator=opts.integrator)
+    translation = usd.translate(str(usd_path), resolution=tuple(opts.resolution), integrator=opts.integrator)
+    if warnings is not None:
+        warnings += [str(w) for w in translation.report.warnings]
+    scene_dict = translation.scene
     sensor = _find_sensor(scene_dict)
     sampler, spp = sampler_dict(opts.antialiasing, opts.samples)
     sensor["sampler"] = sampler
@@ -150,14 +155,14 @@ def _blender_depth_normal(sensor, t: np.ndarray, n_mi: np.ndarray, opts: RenderO
     to_world = np.array(sensor.world_transform().matrix, dtype=np.float64).reshape(4, 4)
     rot = to_world[:3, :3] / np.linalg.norm(to_world[:3, :3], axis=0)
     forward = rot[:, 2]
-    origin = to_world[:3, 3]
     ys, xs = np.mgrid[0:h, 0:w]
     pos = mi.Point2f(((xs + 0.5) / w).ravel().astype(np.float32), ((ys + 0.5) / h).ravel().astype(np.float32))
     ray, _ = sensor.sample_ray(0.0, 0.0, pos, mi.Point2f(0.5, 0.5))
-    o = np.stack([np.array(ray.o.x), np.array(ray.o.y), np.array(ray.o.z)], axis=-1).reshape(h, w, 3)
     d = np.stack([np.array(ray.d.x), np.array(ray.d.y), np.array(ray.d.z)], axis=-1).reshape(h, w, 3)
     dr.eval()
-    z = (o - origin) @ forward + t * (d @ forward)
+    # Cycles' Depth is the planar distance from the near clip plane (measured: camera-space Z
+    # minus clip start), and Mitsuba's camera rays start on that plane: so t times cos.
+    z = t * (d @ forward)
     depth = np.where(t > 0, z / opts.meters_per_unit, BACKGROUND_DEPTH).astype(np.float32)
     if opts.camera_rotation is not None:
         # Mitsuba's camera frame is (left, up, forward), Blender's (right, up, backward).

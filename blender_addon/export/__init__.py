@@ -57,15 +57,21 @@ def border_window(render, size: tuple[int, int]) -> tuple[int, int, int, int] | 
 
 
 def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = None,
-                camera_object=None, is_preview: bool = False) -> Summary:
+                camera_object=None, is_preview: bool = False, integrator: dict | None = None) -> Summary:
     """Write the evaluated scene of ``depsgraph`` to a USD file at ``path``.
 
-    ``resolution`` defaults to the scene's render size; ``camera_object`` to the scene camera.
+    ``resolution`` defaults to the scene's render size; ``camera_object`` to the scene camera;
+    ``integrator`` (default: the scene's Whitted settings) goes on the ``UsdRender.Settings``
+    prim as ``whitted:*`` attributes, so that ``whitted render FILE`` renders what the engine does.
     """
     scene = depsgraph.scene
     stage = Usd.Stage.CreateNew(str(path))
     summary = write_to_stage(depsgraph, stage, resolution=resolution or render_size(scene.render),
                              camera_object=camera_object or scene.camera, is_preview=is_preview)
+    if integrator is None and getattr(scene, "whitted", None) is not None:
+        integrator = {**integrator_settings(scene.whitted), "spp": int(scene.whitted.samples)}
+    if integrator:
+        _write_integrator(stage, integrator)
     stage.GetRootLayer().Save()
     summary.path = str(path)
     return summary
@@ -141,6 +147,33 @@ def write_to_stage(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is
     summary.materials = materials.count
     _write_render_settings(stage, summary)
     return summary
+
+
+def integrator_settings(settings, is_preview: bool = False) -> dict:
+    """The ``whitted`` integrator dictionary for the scene's Whitted settings (``scene.whitted``)."""
+    return {
+        "type": "whitted",
+        "max_depth": min(settings.max_depth, 4) if is_preview else int(settings.max_depth),
+        "shading": settings.shading,
+        "ambient": [float(c) for c in settings.ambient],
+        "shadows": settings.shadows,
+        "area_samples": min(settings.area_samples, 4) if is_preview else int(settings.area_samples),
+        "hide_emitters": bool(settings.hide_emitters),
+    }
+
+
+_INTEGRATOR_TYPES = {"max_depth": Sdf.ValueTypeNames.Int, "shading": Sdf.ValueTypeNames.String,
+                     "ambient": Sdf.ValueTypeNames.Color3f, "shadows": Sdf.ValueTypeNames.String,
+                     "area_samples": Sdf.ValueTypeNames.Int, "hide_emitters": Sdf.ValueTypeNames.Bool,
+                     "spp": Sdf.ValueTypeNames.Int}
+
+
+def _write_integrator(stage: Usd.Stage, integrator: dict) -> None:
+    prim = stage.GetPrimAtPath("/Render/settings")
+    for name, vtype in _INTEGRATOR_TYPES.items():
+        if name in integrator:
+            value = integrator[name]
+            prim.CreateAttribute(f"whitted:{name}", vtype).Set(Gf.Vec3f(*value) if name == "ambient" else value)
 
 
 def _visible(inst, obj) -> bool:

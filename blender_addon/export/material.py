@@ -9,7 +9,7 @@ metal). The mapping, with ``r`` the roughness and ``alpha = r^2``:
 ====================  ==================================================================
 Node                  Whitted parameters
 ====================  ==================================================================
-Principled BSDF       diffuse = base (1 - metallic)(1 - transmission); transmission > 0:
+Principled BSDF       diffuse = base (1 - metallic)(1 - transmission)(1 - 2 F0); transmission > 0:
                       glass (transmittance = base x transmission, reflectivity 1, exact
                       Fresnel with the IOR); metallic: reflectivity = base when
                       r <= 0.1, else a highlight of colour base; dielectric: mirror
@@ -161,8 +161,10 @@ def derive(mat) -> WhittedParams:
         tint = get.colour("Specular Tint", (1.0, 1.0, 1.0))
         alpha = min(max(get.value("Alpha", 1.0), 0.0), 1.0)
         p.metallic, p.roughness, p.eta = m, r, ior
-        p.diffuse = _scale(base, (1 - m) * (1 - t))
         f0 = ((ior - 1) / (ior + 1)) ** 2 * 2 * level
+        # Cycles lays the specular layer over the diffuse base and takes the layer's albedo
+        # (about 2 F0 at the usual viewing angles, for a rough layer) from the diffuse.
+        p.diffuse = _scale(base, (1 - m) * (1 - t) * max(0.0, 1 - 2 * min(f0, 0.5)))
         smooth = r <= MIRROR_ROUGHNESS
         p.exponent = exponent_from_roughness(r)
         if t > 0 and m < 1:

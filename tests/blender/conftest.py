@@ -1,0 +1,61 @@
+"""Fixtures for the add-on tests: the built zip and the Blender jobs, once per session.
+
+Blender work runs in subprocesses (``jobs.py``) with a private ``BLENDER_USER_RESOURCES``, so the
+extension is installed into a throw-away user folder and Blender's global state (and the add-on's
+Mitsuba variant) never meets the test process's.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+JOBS = Path(__file__).with_name("jobs.py")
+
+pytest.importorskip("bpy", reason="the Blender tests need the bpy module")
+
+
+@pytest.fixture(scope="session")
+def addon_zip(tmp_path_factory) -> Path:
+    out = ROOT / "build" / "blender_addon"
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "build_addon.py"), "--output-dir", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    path = Path(proc.stdout.strip().splitlines()[-1])
+    assert zipfile.is_zipfile(path)
+    return path
+
+
+def run_job(job: str, out: Path, zip_path: Path, env: dict | None = None) -> dict:
+    user = out / "blender_user"
+    environ = {**os.environ, "BLENDER_USER_RESOURCES": str(user), **(env or {})}
+    proc = subprocess.run([sys.executable, str(JOBS), job, str(out), str(zip_path)], env=environ,
+                          capture_output=True, text=True, timeout=600)
+    (out / f"{job}.log").write_text(proc.stdout + proc.stderr)
+    result_file = out / f"{job}.json"
+    assert result_file.exists(), f"job {job} died (exit {proc.returncode}):\n{(proc.stdout + proc.stderr)[-3000:]}"
+    result = json.loads(result_file.read_text())
+    assert "job_error" not in result, result["job_error"]
+    result["_log"] = proc.stdout + proc.stderr
+    result["_out"] = str(out)
+    return result
+
+
+@pytest.fixture(scope="session")
+def main_job(addon_zip, tmp_path_factory) -> dict:
+    """Install, render every scene with Whitted and Cycles, export, border, cancel, disable."""
+    return run_job("main", tmp_path_factory.mktemp("main"), addon_zip)
+
+
+@pytest.fixture(scope="session")
+def no_backend_job(addon_zip, tmp_path_factory) -> dict:
+    """The same add-on on a machine whose only libLLVM is too old for Dr.Jit, and no GPU."""
+    return run_job("prefs", tmp_path_factory.mktemp("prefs"), addon_zip,
+                   env={"DRJIT_LIBLLVM_PATH": "/nonexistent/libLLVM-15.so"})

@@ -1,0 +1,122 @@
+"""The Blender add-on, headless with the PyPI bpy module: build, install, render, compare with Cycles."""
+
+from __future__ import annotations
+
+import json
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from blender_helpers import layer, mean_relative_error, read_exr
+
+# Mean relative error allowed against Cycles with the Whitted-comparable settings (REFERENCES 7):
+# the lights and the delta materials are exact, what is left is Cycles' noise and antialiasing at
+# 48x36 (measured about 1-2 %). The default scene's Principled BSDF has a GGX highlight that Whitted
+# draws as a Blinn-Phong lobe (measured 6.6 %).
+TOLERANCE = {"point": 0.03, "spot": 0.04, "area": 0.04, "sun": 0.03, "mirror": 0.03, "glass": 0.03,
+             "default": 0.10}
+
+
+def test_build_makes_a_linux_x64_zip_with_the_wheels(addon_zip):
+    with zipfile.ZipFile(addon_zip) as z:
+        names = z.namelist()
+        manifest = z.read("blender_manifest.toml").decode()
+    wheels = [n for n in names if n.startswith("wheels/")]
+    assert any(w.startswith("wheels/mitsuba-3.9.1-cp311") for w in wheels), wheels
+    assert any(w.startswith("wheels/drjit-1.5.0-cp311") for w in wheels), wheels
+    assert any(w.startswith("wheels/whitted_plugin-") for w in wheels), wheels
+    assert not any("usd_core" in w for w in wheels), "Blender has its own pxr"
+    assert 'platforms = ["linux-x64"]' in manifest
+    assert re.search(r'blender_version_min = "5\.0\.0"', manifest)
+    for w in wheels:
+        assert f'"./{w}"' in manifest
+    for module in ("__init__.py", "engine.py", "properties.py", "ui.py", "operators.py", "preferences.py",
+                   "export/__init__.py"):
+        assert module in names
+
+
+def test_installed_extension_registers_and_uses_its_own_wheels(main_job):
+    assert main_job["install_seconds"] < 60
+    assert "/extensions/.local/lib/python3.11/site-packages/whitted_plugin/" in main_job["whitted_plugin"]
+    enabled = main_job["lifecycle"]["enabled"]
+    assert all(enabled[k] for k in ("scene_props", "material_props", "light_panel", "lens_panel", "export_menu"))
+
+
+def test_disabling_unregisters_cleanly_and_enabling_again_works(main_job):
+    disabled = main_job["lifecycle"]["disabled"]
+    assert not any(disabled.values()), disabled
+    assert "WHITTED_ENGINE_OK" not in main_job["_log"]
+    assert "Traceback" not in main_job["_log"].split("lifecycle")[-1]
+
+
+@pytest.mark.parametrize("case", ["default", "point", "spot", "area", "sun", "mirror", "glass"])
+def test_render_matches_cycles(main_job, case):
+    out = Path(main_job["_out"])
+    whitted = read_exr(out / f"{case}_whitted.exr")
+    cycles = read_exr(out / f"{case}_cycles.exr")
+    w, c = layer(whitted, "Combined", "RGB"), layer(cycles, "Combined", "RGB")
+    assert w.shape == c.shape == (36, 48, 3)
+    assert np.isfinite(w).all()
+    mre = mean_relative_error(w, c)
+    ratio = float(w.mean() / c.mean())
+    print(f"{case}: mean relative error {mre:.4f}, mean ratio {ratio:.4f}, "
+          f"seconds {json.dumps({k: round(v, 3) for k, v in main_job['renders'][case]['seconds'].items()})}")
+    assert mre < TOLERANCE[case]
+    assert abs(ratio - 1) < (0.05 if case == "default" else 0.01)
+
+
+@pytest.mark.parametrize("case", ["default", "point", "glass"])
+def test_depth_and_normal_passes_match_cycles(main_job, case):
+    out = Path(main_job["_out"])
+    whitted, cycles = read_exr(out / f"{case}_whitted.exr"), read_exr(out / f"{case}_cycles.exr")
+    zw, zc = layer(whitted, "Depth", "Z")[..., 0], layer(cycles, "Depth", "Z")[..., 0]
+    background = zc > 1e9
+    assert ((zw > 1e9) == background).mean() > 0.97  # the rest are silhouette pixels
+    hit = ~background & (zw < 1e9)
+    assert np.median(np.abs(zw - zc)[hit] / zc[hit]) < 0.005
+    nw, nc = layer(whitted, "Normal", "XYZ"), layer(cycles, "Normal", "XYZ")
+    assert np.median(np.linalg.norm(nw - nc, axis=-1)[hit]) < 0.02
+
+
+def test_renders_are_small_and_fast(main_job):
+    for case, info in main_job["renders"].items():
+        assert info["seconds"]["whitted_warm"] < 5, (case, info["seconds"])
+        assert info["last"]["rays"] > 0
+
+
+def test_percentage_border_and_crop(main_job):
+    out = Path(main_job["_out"])
+    full = layer(read_exr(out / "percentage.exr"), "Combined", "RGBA")
+    assert full.shape[:2] == (36, 48)  # 50 % of 96x72
+    crop = layer(read_exr(out / "border_crop.exr"), "Combined", "RGBA")
+    assert crop.shape[:2] == (18, 24)  # x 0.25..0.75, y 0.5..1 (from the bottom): the top half
+    # The cropped window is the same pixels as the full frame's window.
+    assert mean_relative_error(crop, full[0:18, 12:36]) < 0.02
+    nocrop = layer(read_exr(out / "border_nocrop.exr"), "Combined", "RGBA")
+    assert nocrop.shape[:2] == (36, 48)
+    assert mean_relative_error(nocrop[0:18, 12:36], full[0:18, 12:36]) < 0.02
+    outside = np.ones((36, 48), bool)
+    outside[0:18, 12:36] = False
+    assert np.abs(nocrop[outside]).max() == 0  # outside the border nothing is rendered
+
+
+def test_escape_stops_within_one_pass(main_job):
+    full, cancelled = main_job["cancel"]["full"], main_job["cancel"]["cancelled"]
+    assert full["passes"] == 4 and not full["cancelled"]
+    assert cancelled["cancelled"] and cancelled["passes"] == 1
+    assert cancelled["rays"] < full["rays"] / 2
+    image = layer(read_exr(Path(main_job["_out"]) / "cancelled.exr"), "Combined", "RGB")
+    assert image.mean() > 0  # the finished pass is shown
+
+
+def test_missing_backend_is_reported_with_what_to_install(no_backend_job):
+    lines = no_backend_job["describe"]
+    assert any("libLLVM 15" in line and "too old" in line for line in lines), lines
+    assert any("no usable NVIDIA GPU" in line for line in lines), lines
+    assert "apt-get install libllvm19" in no_backend_job["problem"]
+    error = no_backend_job["render_error"]
+    assert error is not None and "Whitted: No usable Dr.Jit backend" in error
+    assert "apt-get install libllvm19" in error
+    assert "Segmentation" not in no_backend_job["_log"]
