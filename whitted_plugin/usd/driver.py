@@ -131,7 +131,10 @@ class _Builder:
                 it.PruneChildren()
                 continue
             if prim.IsA(UsdGeom.Mesh) or kind in IMPLICIT:
-                self.gprim(prim, into, origin)
+                try:
+                    self.gprim(prim, into, origin)
+                except (ValueError, TypeError, IndexError, RuntimeError) as e:  # malformed data: skip the prim
+                    ctx.warn("gprim", prim, f"cannot be translated ({type(e).__name__}: {str(e)[:160]}); skipped")
             elif prim.IsA(UsdGeom.Gprim):
                 ctx.warn("unsupported", prim, f"{kind} prims are not supported; skipped")
 
@@ -221,10 +224,17 @@ class _Builder:
             self.ctx.warn("emission", prim, "emission inside an instance prototype is not supported; dropped")
             return
         d["emitter"] = {"type": "area", "radiance": radiance}
+        if not emissive_light:
+            self.ctx.report.lights.append(f"{prim.GetPath()} (emissive material {m.name})")
 
     def light(self, prim: Usd.Prim) -> None:
         ctx = self.ctx
-        for kind, d in lights.translate_light(ctx, prim):
+        try:
+            translated = lights.translate_light(ctx, prim)
+        except (ValueError, TypeError, IndexError, RuntimeError) as e:  # malformed data: skip the light
+            ctx.warn("light", prim, f"cannot be translated ({type(e).__name__}: {str(e)[:160]}); skipped")
+            return
+        for kind, d in translated:
             name = self.name(str(prim.GetPath()))
             if kind == "environment":
                 if self.environment is not None:
@@ -316,6 +326,9 @@ def translate(path, *, frame=None, camera=None, resolution=None, integrator=None
         bounds = bbox.ComputeWorldBound(stage.GetPseudoRoot()).ComputeAlignedRange()
         sensor = cam.default_sensor(ctx, bounds, resolution, spp)
         report.note("the stage has no camera: a default perspective camera frames the stage's bounds")
+    if not report.lights:
+        b.scene["default_light"] = {"type": "constant", "radiance": {"type": "rgb", "value": [1.0, 1.0, 1.0]}}
+        report.note("the stage has no lights: a white dome of radiance 1 lights it")
     b.scene["sensor"] = sensor
     b.scene["integrator"] = _integrator(ctx, settings, integrator)
     return Translation(b.scene, report, ctx)

@@ -61,12 +61,27 @@ def _primvar(ctx: Context, api: UsdGeom.PrimvarsAPI, name: str) -> Primvar | Non
     if not pv or not pv.HasValue():
         return None
     value = pv.ComputeFlattened(ctx.time)
-    if value is None or len(value) == 0:
+    arr = _array(value)
+    if arr is None:
+        if value is not None:
+            ctx.warn(f"primvar:{name}", api.GetPrim(), f"primvar '{name}' is not an array of numbers; ignored")
         return None
-    arr = np.asarray(value, dtype=np.float64)
+    return Primvar(arr, str(pv.GetInterpolation()))
+
+
+def _array(value, width: int | None = None) -> np.ndarray | None:
+    """An authored array value as a 2-D float array (``width`` columns), or ``None`` if it is not one."""
+    if value is None or not hasattr(value, "__len__") or len(value) == 0:
+        return None
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
     if arr.ndim == 1:
         arr = arr[:, None]
-    return Primvar(arr, str(pv.GetInterpolation()))
+    if arr.ndim != 2 or (width is not None and arr.shape[1] != width):
+        return None
+    return arr
 
 
 def st_primvar(ctx: Context, prim: Usd.Prim, name: str = "st") -> Primvar | None:
@@ -91,12 +106,12 @@ def mesh_arrays(ctx: Context, prim: Usd.Prim, st_name: str = "st") -> MeshArrays
     points = mesh.GetPointsAttr().Get(ctx.time)
     counts = mesh.GetFaceVertexCountsAttr().Get(ctx.time)
     indices = mesh.GetFaceVertexIndicesAttr().Get(ctx.time)
-    if not points or not counts or not indices:
-        ctx.warn("mesh", prim, "empty mesh (no points or no faces); skipped")
+    points, counts, indices = _array(points, 3), _array(counts, 1), _array(indices, 1)
+    if points is None or counts is None or indices is None:
+        ctx.warn("mesh", prim, "empty mesh (no points or no faces, or values of the wrong type); skipped")
         return None
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    counts = np.asarray(counts, dtype=np.int64)
-    indices = np.asarray(indices, dtype=np.int64)
+    counts = counts[:, 0].astype(np.int64)
+    indices = indices[:, 0].astype(np.int64)
     if not np.isfinite(points).all():
         bad = int((~np.isfinite(points).all(axis=1)).sum())
         ctx.warn("mesh", prim, f"{bad} of {len(points)} points are NaN or infinite; mesh skipped")
@@ -112,9 +127,9 @@ def mesh_arrays(ctx: Context, prim: Usd.Prim, st_name: str = "st") -> MeshArrays
     normals = _primvar(ctx, api, "normals")
     if normals is None:
         attr = mesh.GetNormalsAttr()
-        value = attr.Get(ctx.time) if attr.HasValue() else None
-        if value:
-            normals = Primvar(np.asarray(value, dtype=np.float64), str(mesh.GetNormalsInterpolation()))
+        value = _array(attr.Get(ctx.time) if attr.HasValue() else None, 3)
+        if value is not None:
+            normals = Primvar(value, str(mesh.GetNormalsInterpolation()))
     scheme = mesh.GetSubdivisionSchemeAttr().Get()
     smooth = False
     if scheme != UsdGeom.Tokens.none:
@@ -147,7 +162,8 @@ def _expand(ctx: Context, prim, pv: Primvar | None, what: str, n_faces: int, n_p
     v, interp = pv.values, pv.interpolation
     need = {"constant": 1, "uniform": n_faces, "vertex": n_points, "varying": n_points,
             "faceVarying": n_corners}.get(interp)
-    if need is None or len(v) < need:
+    if need is None or len(v) < need or (what in ("normals", "displayColor") and v.shape[1] != 3) or \
+            (what == "st" and v.shape[1] < 2):
         ctx.warn(f"primvar:{what}", prim, f"{what} has {len(v)} values for interpolation '{interp}' "
                                           f"(needs {need}); ignored")
         return None

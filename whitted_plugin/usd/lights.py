@@ -81,26 +81,23 @@ def translate_light(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
         point = bool(prim.GetAttribute("treatAsPoint").Get()) if prim.HasAttribute("treatAsPoint") else False
         shaped = prim.HasAPI(UsdLux.ShapingAPI) or prim.HasAttribute("inputs:shaping:cone:angle") \
             or prim.HasAttribute("shaping:cone:angle")
-        cone = float(light_input(prim, "shaping:cone:angle", t, 90.0 if not shaped else 90.0))
-        if _normalize(prim, ctx):
-            intensity = L / 4.0  # flux pi I; a point of flux Phi has intensity Phi / (4 pi)
-        else:
-            intensity = L * math.pi * r * r
+        cone = float(light_input(prim, "shaping:cone:angle", t, 180.0))
+        # Normalized: flux pi I, and a point of flux Phi has intensity Phi / (4 pi). Else the sphere's
+        # radiant intensity, L pi r^2.
+        intensity = L / 4.0 if _normalize(prim, ctx) else L * math.pi * r * r
         if shaped and cone < 90.0:
             softness = float(min(max(light_input(prim, "shaping:cone:softness", t, 0.0), 0.0), 1.0))
-            direction = -world[:3, 2] / max(np.linalg.norm(world[:3, 2]), 1e-30)
             frame = rigid(world) @ TURN_Z_TO_MINUS_Z
             if r > 0 and not point:
                 ctx.warn("light", prim, "a shaped SphereLight renders as a point spot light (radius ignored)")
             if float(light_input(prim, "shaping:focus", t, 0.0)) != 0:
                 ctx.warn("light", prim, "shaping:focus is ignored")
-            del direction
             return [("emitter", {
                 "type": "spot", "intensity": _spectrum(intensity), "to_world": _transform(frame),
                 "cutoff_angle": cone, "beam_width": max(cone * (1.0 - softness), 1e-3),
             })]
         if shaped and cone < 180.0:
-            ctx.warn("light", prim, f"a cone of {cone} degrees (wider than a hemisphere) is ignored")
+            ctx.warn("light", prim, f"a cone of {cone} degrees is wider than a spot light's 90: a point light renders")
         if point or r <= 0:
             if not np.any(intensity > 0):
                 ctx.warn("light", prim, "zero-area SphereLight without normalize emits nothing; skipped")
@@ -114,10 +111,8 @@ def translate_light(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
                            "emitter": {"type": "area", "radiance": _spectrum(Le)}})]
     if kind == "DistantLight":
         angle = float(light_input(prim, "angle", t, 0.53))
-        if _normalize(prim, ctx) or angle <= 0:
-            E = L
-        else:
-            E = L * 2 * math.pi * (1 - math.cos(math.radians(angle) / 2))
+        solid_angle = 2 * math.pi * (1 - math.cos(math.radians(angle) / 2))
+        E = L if _normalize(prim, ctx) or angle <= 0 else L * solid_angle
         direction = -world[:3, 2]
         n = np.linalg.norm(direction)
         if not n > 0:

@@ -160,10 +160,8 @@ class MaterialTranslator:
         scale = np.resize(np.array(self._value(shader, "scale", (1, 1, 1, 1)), dtype=np.float64), 4)
         bias = np.resize(np.array(self._value(shader, "bias", (0, 0, 0, 0)), dtype=np.float64), 4)
         pixels = self._load_image(shader)
-        if pixels is None:
-            pixels = fallback.reshape(1, 1, 4)
-        else:
-            pixels = pixels * scale + bias
+        # A missing texture is its fallback value; a present one gets scale and bias.
+        pixels = fallback.reshape(1, 1, 4) if pixels is None else pixels * scale + bias
         channel = {"r": [0], "g": [1], "b": [2], "a": [3], "rgb": [0, 1, 2]}.get(output, [0, 1, 2])
         data = pixels[..., channel]
         if transform is not None:

@@ -1,0 +1,112 @@
+"""Camera, transforms and units: the depth AOV against the closed-form ray-sphere distance."""
+
+from __future__ import annotations
+
+import math
+
+import mitsuba as mi
+import numpy as np
+import pytest
+
+from whitted_plugin import usd
+
+W, H = 40, 30
+FOCAL, HAP = 50.0, 36.0  # tenths of a scene unit; only the ratio matters
+
+
+def _scene(up: str, mpu: float) -> str:
+    """Camera 5 m from a 1 m sphere centred 0.4 m to the camera's right and 0.2 m up."""
+    k = 1 / mpu  # metres -> scene units
+    if up == "Y":
+        cam = f"double3 xformOp:translate = (0, 0, {5 * k})\n uniform token[] xformOpOrder = [\"xformOp:translate\"]"
+        ball = f"({0.4 * k}, {0.2 * k}, 0)"
+    else:  # Z-up: the camera turned +90 degrees about X looks down -Y... towards +Y from -Y
+        cam = (f"double3 xformOp:translate = (0, {-5 * k}, 0)\n float xformOp:rotateX = 90\n"
+               " uniform token[] xformOpOrder = [\"xformOp:translate\", \"xformOp:rotateX\"]")
+        ball = f"({0.4 * k}, 0, {0.2 * k})"
+    return f"""
+def Camera "cam"
+{{
+    float focalLength = {FOCAL}
+    float horizontalAperture = {HAP}
+    float verticalAperture = {HAP * H / W}
+    float2 clippingRange = ({0.001 * k}, {100 * k})
+    {cam}
+}}
+def Sphere "ball"
+{{
+    double radius = {1 * k}
+    double3 xformOp:translate = {ball}
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}}
+def SphereLight "lamp"
+{{
+    bool treatAsPoint = 1
+    bool inputs:normalize = 1
+    float inputs:intensity = 10
+}}
+"""
+
+
+def _expected_depth() -> np.ndarray:
+    """Ray length from the near plane to the sphere (camera frame: +x right, +y up, -z forward)."""
+    tan_x = HAP / (2 * FOCAL)
+    tan_y = tan_x * H / W
+    px = (np.arange(W) + 0.5) / W * 2 - 1
+    py = 1 - (np.arange(H) + 0.5) / H * 2
+    x, y = np.meshgrid(px * tan_x, py * tan_y)
+    d = np.stack([x, y, -np.ones_like(x)], -1)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    o = np.zeros(3)
+    c = np.array([0.4, 0.2, -5.0])
+    b = d @ (o - c)
+    disc = b * b - (np.dot(o - c, o - c) - 1.0)
+    t = -b - np.sqrt(np.maximum(disc, 0))
+    near_t = 0.001 / -d[..., 2]  # Mitsuba starts camera rays on the near plane
+    return np.where(disc > 0, t - near_t, 0.0)
+
+
+@pytest.mark.parametrize("up,mpu", [("Y", 1.0), ("Y", 0.01), ("Z", 1.0), ("Z", 0.01)])
+def test_depth_aov_matches_ray_sphere_distance(write_usda, up, mpu):
+    path = write_usda(f"sphere_{up}_{mpu}.usda", _scene(up, mpu), up=up, mpu=mpu)
+    scene = usd.load_scene(path, integrator={"type": "whitted", "aovs": "depth"})
+    image = mi.render(scene, spp=1).numpy()
+    depth = image[..., -1]
+    expected = _expected_depth()
+    hit = expected > 0
+    assert hit.sum() > 200 and (~hit).sum() > 200  # the sphere is off-centre: handedness shows
+    # Pixels whose centre ray hits, away from the silhouette (a box filter splats at pixel centres).
+    assert np.abs(depth[hit] - expected[hit]).max() < 1e-3
+    assert np.abs(depth[~hit]).max() == 0.0
+
+
+def test_orthographic_window_and_offsets(write_usda):
+    """Orthographic apertures are the window in tenths of a scene unit; offsets move it."""
+    body = """
+def Camera "cam"
+{
+    token projection = "orthographic"
+    float horizontalAperture = 40
+    float verticalAperture = 40
+    float horizontalApertureOffset = 10
+    double3 xformOp:translate = (0, 0, 500)
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}
+"""
+    path = write_usda("ortho.usda", body, mpu=0.01)
+    d = usd.scene_dict(path, resolution=(10, 10))
+    sensor = mi.load_dict(d["sensor"])
+    ray, _ = sensor.sample_ray(0, 0, [0.5, 0.5], [0.5, 0.5])
+    # Window 4 units = 0.04 m wide, centre shifted +1 unit = 0.01 m to the right.
+    assert np.allclose(np.array(ray.o).ravel()[:2], [0.01, 0.0], atol=1e-6)
+    ray, _ = sensor.sample_ray(0, 0, [1.0, 0.5], [0.5, 0.5])
+    assert np.allclose(np.array(ray.o).ravel()[0], 0.03, atol=1e-6)
+    assert np.allclose(np.array(ray.d).ravel(), [0, 0, -1], atol=1e-6)
+
+
+def test_perspective_fov_from_apertures(write_usda):
+    body = 'def Camera "cam"\n{\n float focalLength = 0.5\n float horizontalAperture = 0.36\n' \
+           ' float verticalAperture = 0.24\n}\n'
+    d = usd.scene_dict(write_usda("p.usda", body))
+    assert math.isclose(d["sensor"]["fov"], math.degrees(2 * math.atan(0.36 / 1.0)), rel_tol=1e-6)
+    assert (d["sensor"]["film"]["width"], d["sensor"]["film"]["height"]) == (640, 427)
