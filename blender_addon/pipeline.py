@@ -114,19 +114,31 @@ def render(scene, spp: int, opts: RenderOptions, progress=None, should_stop=None
     max_depth = int(opts.integrator.get("max_depth", 8))
     total, rays, done, cancelled = None, 0, 0, False
     for i, n in enumerate(plan):
-        def on_depth(depth, live, i=i):
-            if should_stop is not None and should_stop():
-                raise Cancelled
+        def on_progress(*args, i=i):
+            # The integrator reports progress(fraction) (answer True to stop after its current
+            # pass) or, in its first version, progress(depth, live_rays) (stop by raising).
+            if len(args) == 1:
+                fraction, text = float(args[0]), f"Pass {i + 1}/{len(plan)}, {float(args[0]):.0%}"
+            else:
+                depth, live = args
+                fraction = min(depth / max_depth, 1.0)
+                text = f"Pass {i + 1}/{len(plan)}, depth {depth}, {int(live)} live rays"
             if progress is not None:
-                progress((i + min(depth / max_depth, 1.0)) / len(plan),
-                         f"Pass {i + 1}/{len(plan)}, depth {depth}, {int(live)} live rays")
+                progress((i + fraction) / len(plan), text)
+            if should_stop is not None and should_stop():
+                if len(args) == 1:
+                    return True
+                raise Cancelled
+            return False
         try:
             if should_stop is not None and should_stop():
                 raise Cancelled
-            image = integrator.render(scene, sensor, seed=opts.seed * 1000003 + i, spp=n, progress=on_depth)
-        except Cancelled:
-            if total is None:
+            image = integrator.render(scene, sensor, seed=opts.seed * 1000003 + i, spp=n, progress=on_progress)
+        except Exception as e:
+            if not isinstance(e, Cancelled) and type(e).__name__ != "RenderCancelled":
                 raise
+            if total is None:
+                raise Cancelled from None
             cancelled = True
             break
         arr = np.array(image, dtype=np.float64) * n

@@ -36,6 +36,7 @@ def addon_zip(tmp_path_factory) -> Path:
 def run_job(job: str, out: Path, zip_path: Path, env: dict | None = None) -> dict:
     user = out / "blender_user"
     environ = {**os.environ, "BLENDER_USER_RESOURCES": str(user), **(env or {})}
+    environ.pop("PYTHONPATH", None)  # the add-on must find the whitted_plugin it bundles
     proc = subprocess.run([sys.executable, str(JOBS), job, str(out), str(zip_path)], env=environ,
                           capture_output=True, text=True, timeout=600)
     (out / f"{job}.log").write_text(proc.stdout + proc.stderr)

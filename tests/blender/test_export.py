@@ -70,8 +70,12 @@ def test_light_units_follow_the_proposal(main_job):
     assert light.GetEnableColorTemperatureAttr().Get() is False
 
 
+_stages = []  # a prim is only valid while its stage lives
+
+
 def _materials(path) -> dict:
     stage = Usd.Stage.Open(str(path))
+    _stages.append(stage)
     return {p.GetName(): p for p in stage.Traverse() if p.IsA(UsdShade.Material)}
 
 
