@@ -54,7 +54,10 @@ def test_broken_reference(write_usda):
 
 def test_missing_texture_falls_back(write_usda):
     body = LAMP.replace('def Sphere "ball" {}', """
-def Sphere "ball" (prepend apiSchemas = ["MaterialBindingAPI"]) { rel material:binding = </m> }
+def Sphere "ball" (prepend apiSchemas = ["MaterialBindingAPI"])
+{
+    rel material:binding = </m>
+}
 def Material "m"
 {
     token outputs:surface.connect = </m/s.outputs:surface>
@@ -76,13 +79,15 @@ def Material "m"
     path = write_usda("tex.usda", body)
     ws = _warnings(path, "texture")
     assert ws[0].prim == "/m/tex" and "no_such_texture.png" in ws[0].message
-    d = usd.scene_dict(path)
-    bsdf = d["ball"]["bsdf"]
-    si = mi.SurfaceInteraction3f()
-    si.wi = mi.Vector3f(0, 0, 1)
-    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
-    albedo = np.array(bsdf.eval_diffuse_reflectance(si)).ravel()
-    assert np.allclose(albedo, [0.1 * 0.9, 0.7 * 0.9, 0.2 * 0.9], atol=0.11)  # the fallback colour (x (1 - F0)ish)
+    from pxr import UsdShade
+
+    from whitted_plugin.usd.materials import MaterialTranslator
+
+    t = usd.translate(path)
+    material = MaterialTranslator(t.context).translate(UsdShade.Material(t.context.stage.GetPrimAtPath("/m")))
+    texture = material.bsdf["diffuse_reflectance"]
+    assert texture["type"] == "bitmap"
+    assert np.allclose(np.array(texture["bitmap"]).reshape(-1), [0.1, 0.7, 0.2])  # the fallback colour
 
 
 @pytest.mark.parametrize("points,what", [
@@ -104,7 +109,7 @@ def Mesh "tri"
 
 
 def test_zero_area_light(write_usda):
-    body = LAMP + 'def RectLight "flat" { float inputs:width = 0 float inputs:height = 1 }\n'
+    body = LAMP + 'def RectLight "flat"\n{\n    float inputs:width = 0\n    float inputs:height = 1\n}\n'
     ws = _warnings(write_usda("zero.usda", body), "light")
     assert ws[0].prim == "/flat" and "zero area" in ws[0].message
 
@@ -122,10 +127,23 @@ def test_unknown_camera(write_usda):
 
 def test_unsupported_prims_warn_once_and_the_rest_renders(write_usda):
     body = LAMP + """
-def BasisCurves "hair" { int[] curveVertexCounts = [2] point3f[] points = [(0, 0, 0), (0, 1, 0)] }
-def Points "dust" { point3f[] points = [(0, 0, 0)] }
-def Material "mx" { token outputs:mtlx:surface }
-def Cube "box" (prepend apiSchemas = ["MaterialBindingAPI"]) { rel material:binding = </mx> }
+def BasisCurves "hair"
+{
+    int[] curveVertexCounts = [2]
+    point3f[] points = [(0, 0, 0), (0, 1, 0)]
+}
+def Points "dust"
+{
+    point3f[] points = [(0, 0, 0)]
+}
+def Material "mx"
+{
+    token outputs:mtlx:surface
+}
+def Cube "box" (prepend apiSchemas = ["MaterialBindingAPI"])
+{
+    rel material:binding = </mx>
+}
 """
     t = usd.translate(write_usda("u.usda", body))
     kinds = sorted((w.kind, w.prim) for w in t.report.warnings)

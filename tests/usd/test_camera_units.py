@@ -49,7 +49,7 @@ def SphereLight "lamp"
 
 
 def _expected_depth() -> np.ndarray:
-    """Ray length from the near plane to the sphere (camera frame: +x right, +y up, -z forward)."""
+    """Ray length from the camera to the sphere (camera frame: +x right, +y up, -z forward)."""
     tan_x = HAP / (2 * FOCAL)
     tan_y = tan_x * H / W
     px = (np.arange(W) + 0.5) / W * 2 - 1
@@ -62,20 +62,19 @@ def _expected_depth() -> np.ndarray:
     b = d @ (o - c)
     disc = b * b - (np.dot(o - c, o - c) - 1.0)
     t = -b - np.sqrt(np.maximum(disc, 0))
-    near_t = 0.001 / -d[..., 2]  # Mitsuba starts camera rays on the near plane
-    return np.where(disc > 0, t - near_t, 0.0)
+    return np.where(disc > 0, t, 0.0)  # the depth AOV is the distance from the camera
 
 
 @pytest.mark.parametrize("up,mpu", [("Y", 1.0), ("Y", 0.01), ("Z", 1.0), ("Z", 0.01)])
 def test_depth_aov_matches_ray_sphere_distance(write_usda, up, mpu):
     path = write_usda(f"sphere_{up}_{mpu}.usda", _scene(up, mpu), up=up, mpu=mpu)
-    scene = usd.load_scene(path, integrator={"type": "whitted", "aovs": "depth"})
-    image = mi.render(scene, spp=1).numpy()
+    d = usd.scene_dict(path, resolution=(W, H), integrator={"type": "whitted", "aovs": "depth"})
+    d["sensor"]["sampler"] = {"type": "stratified", "sample_count": 1, "jitter": False}  # pixel centres
+    image = mi.render(mi.load_dict(d), spp=1).numpy()
     depth = image[..., -1]
     expected = _expected_depth()
     hit = expected > 0
     assert hit.sum() > 200 and (~hit).sum() > 200  # the sphere is off-centre: handedness shows
-    # Pixels whose centre ray hits, away from the silhouette (a box filter splats at pixel centres).
     assert np.abs(depth[hit] - expected[hit]).max() < 1e-3
     assert np.abs(depth[~hit]).max() == 0.0
 

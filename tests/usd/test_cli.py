@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from .conftest import ROOT
+ROOT = Path(__file__).resolve().parents[2]
 
 SCENE = ROOT / "usd_scenes" / "cornell_box.usda"
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mitsuba as mi
 import numpy as np
 import pytest
 
 from whitted_plugin import usd
 
-from .conftest import ROOT
+ROOT = Path(__file__).resolve().parents[2]
 
 SCENES = sorted((ROOT / "usd_scenes").glob("*.usda"))
 CORPUS = sorted(p for p in (ROOT / "tests" / "data" / "usd-corpus").rglob("*")

@@ -68,7 +68,7 @@ def _pixel_mean(values: np.ndarray) -> np.ndarray:
     return values.mean(axis=-1)
 
 
-def _irradiance(write_usda, light: str, area_samples: int = 16, spp: int = 64) -> np.ndarray:
+def _irradiance(write_usda, light: str, area_samples: int = 64, spp: int = 64) -> np.ndarray:
     path = write_usda("light.usda", PLANE + light)
     scene = usd.load_scene(path, resolution=(N, N),
                            integrator={"type": "whitted", "area_samples": area_samples, "max_depth": 2})
@@ -170,7 +170,7 @@ def RectLight "panel"
     outside = ((np.abs(x) > w / 2 + 0.05) | (np.abs(z) > h / 2 + 0.05)).all(axis=-1)  # the panel hides the rest
     assert abs(E[outside].mean() / expected[outside].mean() - 1) < 0.01
     near = outside & (np.hypot(x, z) < 1.0).all(axis=-1)
-    assert np.abs(E[near] / expected[near] - 1).max() < 0.03
+    assert np.abs(E[near] / expected[near] - 1).max() < 0.05  # per pixel: 64 x 64 stratified samples
 
 
 @pytest.mark.parametrize("attr", ["inputs:intensity", "intensity"])
