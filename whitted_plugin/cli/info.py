@@ -28,6 +28,7 @@ def run(args: argparse.Namespace) -> int:
     if path.suffix.lower() not in USD_SUFFIXES:
         raise UsageError(f"'{path}': 'whitted info' reads USD scenes ({', '.join(USD_SUFFIXES)})")
     import whitted_plugin  # noqa: F401  (sets the variant: meshes and BSDFs are built while translating)
+
     from .. import usd
 
     logging.getLogger("whitted_plugin.usd").setLevel(logging.ERROR)  # listed below instead
