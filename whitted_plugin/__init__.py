@@ -9,6 +9,7 @@ variant. When no variant is set it picks ``cuda_ad_rgb`` on a usable NVIDIA GPU,
 from __future__ import annotations
 
 from . import backend
+from .errors import RenderCancelled
 
 __version__ = "0.1.0"
 
@@ -36,4 +37,4 @@ if mi.variant() is None:
 else:
     register()
 
-__all__ = ["__version__", "register", "set_variant"]
+__all__ = ["RenderCancelled", "__version__", "register", "set_variant"]

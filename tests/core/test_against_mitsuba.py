@@ -55,9 +55,10 @@ def test_whitted_sums_every_light_where_direct_picks_one_at_random():
 
 
 def test_whitted_matches_path_with_whitted_transport_on_glass_and_mirror():
-    """Same pixel positions (same seed and sampler), so the only noise left is path's light transport."""
+    """Same pixel positions (same seed and sampler, one pass), so the only noise left is path's light transport."""
     D, spp = 6, 2048
-    ours = to_xyz(render_rgb(glass_mirror_scene({"type": "whitted", "max_depth": D}, wrap_floor=False), spp=spp))
+    whitted = {"type": "whitted", "max_depth": D, "memory_budget": 4096.0}
+    ours = to_xyz(render_rgb(glass_mirror_scene(whitted, wrap_floor=False), spp=spp))
     path = {"type": "path", "max_depth": D + 1, "rr_depth": 100}
     mean, var = moment_render(glass_mirror_scene(path, wrap_floor=True), path, spp=spp)
     rel_mean = abs(ours.mean() - mean.mean()) / mean.mean()

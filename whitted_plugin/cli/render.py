@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
+import sys
 import time
 
+from ..errors import RenderCancelled
+from ..integrators.camera import AA_MODES
 from ..scene_io import LoadOptions, SceneError, load_scene
 from .errors import UsageError
 
@@ -43,6 +48,30 @@ def _non_negative(text: str) -> int:
     return v
 
 
+def _threshold(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or R,G,B, got {text!r}") from None
+    if len(values) not in (1, 3) or min(values) < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative number or R,G,B, got {text!r}")
+    return values * 3 if len(values) == 1 else values
+
+
+def parse_size(text: str) -> float:
+    """``"512M"``, ``"2G"``, ``"1500"`` (megabytes) -> megabytes."""
+    units = {"K": 1 / 1024, "M": 1.0, "G": 1024.0}
+    t = text.strip().upper().removesuffix("B").removesuffix("I")
+    scale = units.get(t[-1:])
+    try:
+        value = float(t[:-1] if scale else t) * (scale or 1.0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad size {text!r}: expected e.g. 512M or 2G") from None
+    if value < 16:
+        raise argparse.ArgumentTypeError(f"bad size {text!r}: at least 16M")
+    return value
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("render", help="render a scene to an image",
                        description="Render a Mitsuba XML or USD scene with the Whitted integrator.")
@@ -55,6 +84,13 @@ def add_parser(sub) -> None:
     p.add_argument("--shading", choices=SHADINGS, help="physical (Mitsuba units) or classic (the seed's model)")
     p.add_argument("--aov", default="", metavar="LIST", help="extra channels for EXR: depth,normal,albedo,rays")
     p.add_argument("--seed", type=_non_negative, default=0, help="random seed (default: 0)")
+    p.add_argument("--aa", choices=AA_MODES, help="antialiasing: sampler (the scene's), grid, jitter or adaptive")
+    p.add_argument("--aa-grid", type=_positive, metavar="N", help="N x N cells per pixel for grid and jitter")
+    p.add_argument("--aa-threshold", type=_threshold, metavar="T|R,G,B",
+                   help="adaptive: per-channel contrast that triggers subdivision (default 0.25,0.2,0.4)")
+    p.add_argument("--aa-max-level", type=_non_negative, metavar="L", help="adaptive: deepest subdivision")
+    p.add_argument("--memory-budget", type=parse_size, metavar="SIZE",
+                   help="memory the wavefront may use, e.g. 512M or 2G (default 1G); larger renders run in passes")
     p.add_argument("--camera", metavar="PRIM_PATH", help="USD camera prim to render through")
     p.add_argument("--frame", type=float, help="USD time code to render")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
@@ -89,6 +125,11 @@ def run(args: argparse.Namespace) -> int:
         overrides["shading"] = args.shading
     if aovs:
         overrides["aovs"] = ",".join(aovs)
+    for name in ("aa", "aa_grid", "aa_max_level", "memory_budget"):
+        if getattr(args, name) is not None:
+            overrides[name] = getattr(args, name)
+    if args.aa_threshold is not None:
+        overrides["aa_threshold"] = args.aa_threshold
     options = LoadOptions(integrator=overrides, resolution=args.resolution, camera=args.camera, frame=args.frame)
     try:
         scene = load_scene(args.scene, options)
@@ -103,21 +144,28 @@ def run(args: argparse.Namespace) -> int:
     spp = args.spp or sensor.sampler().sample_count()
     width, height = film.crop_size()
 
-    progress = None if args.quiet else _progress_bar(integrator.max_depth)
+    progress = _Progress(quiet=args.quiet)
     t0 = time.perf_counter()
-    image = integrator.render(scene, sensor, seed=args.seed, spp=spp, progress=progress)
-    dr.eval(image)
-    elapsed = time.perf_counter() - t0
-    if progress is not None:
+    try:
+        with progress.catch_interrupt():
+            image = integrator.render(scene, sensor, seed=args.seed, spp=spp, progress=progress)
+            dr.eval(image)
+    except RenderCancelled as e:
         progress.close()
+        print(f"whitted: interrupted: {e}; no output was written", file=sys.stderr)
+        return 130
+    elapsed = time.perf_counter() - t0
+    progress.close()
 
     pixels = image.numpy()
     channels = _channel_names(film, integrator, pixels.shape[2])
     write_image(out, pixels, channels)
-    rays = integrator.last_ray_count
+    stats = integrator.stats
     if not args.quiet:
-        print(f"{args.scene}: {width}x{height}, {spp} spp, {variant}, {elapsed:.2f} s, "
-              f"{rays:,} rays, {rays / elapsed / 1e6:.1f} M rays/s -> {out}")
+        per_pixel = stats.primary / (width * height)
+        passes = f", {stats.passes} passes" if stats.passes > 1 else ""
+        print(f"{args.scene}: {width}x{height}, {per_pixel:.3g} samples/pixel ({integrator.aa.mode}), {variant}, "
+              f"{elapsed:.2f} s{passes}, {stats.rays:,} rays, {stats.rays / elapsed / 1e6:.1f} M rays/s -> {out}")
     return 0
 
 
@@ -129,17 +177,46 @@ def _channel_names(film, integrator, count: int) -> list[str]:
     return names if len(names) == count else [f"C{i}" for i in range(count)]
 
 
-def _progress_bar(max_depth: int):
-    from tqdm import tqdm
+class _Progress:
+    """A progress bar over the render (shown after half a second), and Ctrl-C as a request to stop.
 
-    bar = tqdm(total=max_depth, desc="tracing", unit="depth", delay=0.5, leave=False)
+    The first Ctrl-C asks the integrator to stop after its current pass; a second one interrupts
+    at once. Either way nothing is written.
+    """
 
-    class Progress:
-        def __call__(self, depth: int, live_rays: int) -> None:
-            bar.set_postfix_str(f"{live_rays:,} live rays", refresh=False)
-            bar.update(depth + 1 - bar.n)
+    def __init__(self, quiet: bool):
+        self.bar = None
+        self.quiet = quiet
+        self.stop = False
 
-        def close(self) -> None:
-            bar.close()
+    def __call__(self, fraction: float) -> bool:
+        if not self.quiet:
+            if self.bar is None:
+                from tqdm import tqdm
 
-    return Progress()
+                self.bar = tqdm(total=1000, desc="rendering", delay=0.5, leave=False,
+                                bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+            self.bar.update(int(fraction * 1000) - self.bar.n)
+        return self.stop
+
+    @contextlib.contextmanager
+    def catch_interrupt(self):
+        def handler(signum, frame):
+            if self.stop:
+                raise KeyboardInterrupt
+            self.stop = True
+            print("\nwhitted: stopping after the current pass (Ctrl-C again to abort now)", file=sys.stderr)
+
+        try:
+            previous = signal.signal(signal.SIGINT, handler)
+        except ValueError:  # not the main thread
+            yield
+            return
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -1,4 +1,12 @@
-"""Primary rays and the film: where each sample starts, and where its value lands."""
+"""Where the samples of a pass go on the film, and the camera rays through them.
+
+Four sample patterns (the ``aa`` parameter): ``sampler`` places ``spp`` samples per pixel with the
+scene's Mitsuba sampler and splats them with the film's filter; ``grid`` puts them at the centres
+of an ``n x n`` grid of cells; ``jitter`` moves each inside its cell; ``adaptive`` (see
+:mod:`.adaptive`) refines where the image has contrast. Grid, jitter and adaptive are box
+filtered. Their positions, and everything else random in the tree, are keyed by the sample's
+index in the whole image, so splitting a render into passes does not change a single bit.
+"""
 
 from __future__ import annotations
 
@@ -7,70 +15,78 @@ from dataclasses import dataclass
 import drjit as dr
 import mitsuba as mi
 
+from .random import hash_2d
+
+AA_MODES = ("sampler", "grid", "jitter", "adaptive")
+
 
 @dataclass
-class PrimaryRays:
-    """One wavefront of camera rays: the rays, their sensor weights, splat positions and pixel ids."""
+class Samples:
+    """One pass of samples: film positions, their pixel in the crop window, and global sample ids."""
 
-    ray: mi.RayDifferential3f
-    weight: mi.Color3f
-    pos: mi.Vector2f
-    pixel: mi.UInt32
-    inside: mi.Bool
+    pos: mi.Point2f  # continuous film coordinates, crop offset included
+    pixel: mi.UInt32  # index of the pixel (row-major within the crop window)
+    inside: mi.Bool  # false for samples in the filter's border outside the crop window
+    index: mi.UInt32  # sample id in the whole image: pixel * samples_per_pixel + k
 
 
-def prepare_sampler(sensor: mi.Sensor, seed: int, spp: int) -> tuple[mi.Sampler, int]:
-    """Clone and seed the sensor's sampler for one wavefront of ``pixels x spp`` samples."""
+@dataclass
+class Band:
+    """Rows ``[y0, y1)`` of the (bordered) crop window, rendered as one pass."""
+
+    y0: int
+    y1: int
+    seed: int  # sampler seed of this pass (sampler mode)
+
+
+def border(film: mi.Film, aa: str) -> int:
+    return film.rfilter().border_size() if aa == "sampler" and film.sample_border() else 0
+
+
+def band_samples(film: mi.Film, band: Band, spp: int, aa: str, n: int, sampler: mi.Sampler | None,
+                 seed) -> Samples:
+    """The samples of every pixel in ``band``: ``spp`` from the sampler, or ``n x n`` (times ``spp``
+    for jitter) on a grid."""
+    w, h = film.crop_size()
+    b = border(film, aa)
+    width = w + 2 * b
+    rows = band.y1 - band.y0
+    lane = dr.arange(mi.UInt32, width * rows * spp)
+    local = lane // dr.opaque(mi.UInt32, spp)
+    k = lane - local * spp
+    y = mi.Int32(local // width) + band.y0 - b
+    x = mi.Int32(local % width) - b
+    inside = (x >= 0) & (y >= 0) & (x < w) & (y < h)
+    pixel = mi.UInt32(dr.clip(y, 0, h - 1) * w + dr.clip(x, 0, w - 1))
+    index = pixel * spp + k
+    base = mi.Point2f(mi.Float(x), mi.Float(y)) + mi.Point2f(film.crop_offset())
+    if aa == "sampler":
+        offset = sampler.next_2d()
+    else:
+        cell = k % (n * n)
+        offset = mi.Point2f(mi.Float(cell % n), mi.Float(cell // n))
+        offset += 0.5 if aa == "grid" else hash_2d(index, seed, dr.opaque(mi.UInt32, 0xFFFF), mi.UInt32(0))
+        offset /= n
+    return Samples(base + offset, pixel, inside, index)
+
+
+def camera_rays(sensor: mi.Sensor, pos: mi.Point2f, aperture: mi.Point2f | None = None):
+    """Rays through continuous film positions; returns ``(rays, weights)``."""
     film = sensor.film()
-    sampler = sensor.sampler().clone()
-    if spp != 0:
-        sampler.set_sample_count(spp)
-    spp = sampler.sample_count()
-    sampler.set_samples_per_wavefront(spp)
-    size = film.crop_size()
-    if film.sample_border():
-        size += 2 * film.rfilter().border_size()
-    wavefront = int(dr.prod(size)) * spp
-    if wavefront >= 2**32:
-        raise ValueError(f"{wavefront} samples exceed one wavefront (2^32): use fewer samples per pixel")
-    sampler.seed(seed, wavefront)
-    return sampler, spp
-
-
-def sample_primary_rays(sensor: mi.Sensor, sampler: mi.Sampler, spp: int) -> PrimaryRays:
-    """Camera rays for every pixel of the film's crop window, ``spp`` each, placed by the sampler."""
-    film = sensor.film()
-    size = film.crop_size()
-    border = film.rfilter().border_size() if film.sample_border() else 0
-    size_b = size + 2 * border
-    idx = dr.arange(mi.UInt32, int(dr.prod(size_b)) * spp) // dr.opaque(mi.UInt32, spp)
-    pos = mi.Vector2i()
-    pos.y = mi.Int32(idx // size_b[0])
-    pos.x = mi.Int32(idx) - pos.y * size_b[0]
-    pos -= border
-    inside = (pos.x >= 0) & (pos.y >= 0) & (pos.x < size[0]) & (pos.y < size[1])
-    pixel = mi.UInt32(dr.maximum(pos.y, 0) * size[0] + dr.maximum(pos.x, 0))
-    pos += mi.Vector2i(film.crop_offset())
-
-    pos_f = mi.Vector2f(pos) + sampler.next_2d()
-    # The sensor expects positions relative to the crop window, in [0, 1]^2.
-    scale = dr.rcp(mi.ScalarVector2f(size))
+    scale = dr.rcp(mi.ScalarVector2f(film.crop_size()))
     offset = -mi.ScalarVector2f(film.crop_offset()) * scale
-    aperture = sampler.next_2d() if sensor.needs_aperture_sample() else mi.Point2f(0.5)
-    time = sensor.shutter_open()
-    if sensor.shutter_open_time() > 0:
-        time += sampler.next_1d() * sensor.shutter_open_time()
-    ray, weight = sensor.sample_ray_differential(time, 0.0, dr.fma(pos_f, scale, offset), aperture)
-    # A box filter puts the whole sample in its pixel: splat at the pixel to avoid rounding at edges.
-    splat = mi.Vector2f(pos) if film.rfilter().is_box_filter() else pos_f
-    return PrimaryRays(ray, mi.Color3f(weight), splat, pixel, inside)
+    ray, weight = sensor.sample_ray_differential(
+        sensor.shutter_open(), 0.0, dr.fma(pos, scale, offset),
+        aperture if aperture is not None else mi.Point2f(0.5))
+    return ray, mi.Color3f(weight)
 
 
-def splat(film: mi.Film, block: mi.ImageBlock, rays: PrimaryRays, L, valid, aovs: list) -> None:
-    """Accumulate sample values into an image block with the film's reconstruction filter."""
-    rgb = L * rays.weight
-    values = [rgb.x, rgb.y, rgb.z]
-    if mi.has_flag(film.flags(), mi.FilmFlags.Alpha):
-        values.append(dr.select(valid, 1.0, 0.0))
-    values.append(mi.Float(1.0))
-    block.put(rays.pos, values + aovs)
+def prepare_sampler(sensor: mi.Sensor, seed: int, spp: int, lanes: int) -> mi.Sampler:
+    """A clone of the sensor's sampler, seeded for a wavefront of ``lanes`` samples, ``spp`` per pixel."""
+    sampler = sensor.sampler().clone()
+    sampler.set_sample_count(spp)
+    sampler.set_samples_per_wavefront(spp)
+    if lanes >= 2**32:
+        raise ValueError(f"{lanes} samples exceed one wavefront (2^32)")
+    sampler.seed(seed, lanes)
+    return sampler

@@ -37,7 +37,7 @@ class TraceResult:
 
 
 class _Queue:
-    """Live rays: origin, direction, throughput and the slot of the sample they belong to."""
+    """Live rays: origin, direction, throughput and the id of the sample (tree) they belong to."""
 
     def __init__(self, o=None, d=None, beta=None, slot=None):
         self.o, self.d, self.beta, self.slot = o, d, beta, slot
@@ -89,11 +89,17 @@ class Wavefront:
         self.has_ambient = any(float(c) > 0 for c in ambient)
         self.hide_emitters = hide_emitters
 
-    def trace(self, scene: mi.Scene, table: LightTable, ray: mi.Ray3f, seed: int, progress=None) -> TraceResult:
+    def trace(self, scene: mi.Scene, table: LightTable, ray: mi.Ray3f, seed: int, ids: mi.UInt32 | None = None,
+              progress=None) -> TraceResult:
+        """Trace the trees of ``ray``; ``ids`` (default: the lane index) key each tree's random numbers.
+
+        ``progress(fraction)``, when given, is called after each depth.
+        """
         n = dr.width(ray)
         seed = dr.opaque(mi.UInt32, seed)
         Queue = _queue_type(mi.variant())
-        queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), dr.arange(mi.UInt32, n))
+        slot = dr.arange(mi.UInt32, n) if ids is None else mi.UInt32(ids)
+        queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         levels: list[_Level] = []
         first_hit = None
         for depth in range(self.max_depth):
@@ -125,7 +131,7 @@ class Wavefront:
             queue, links = (None, []) if last else _next_level(parts, Queue)
             levels.append(_Level(contrib, cast, links))
             if progress is not None:
-                progress(self.max_depth - 1 if queue is None else depth, 0 if queue is None else dr.width(queue.slot))
+                progress(1.0 if queue is None else (depth + 1) / self.max_depth)
             del si, bsdf, parts
             if queue is None:
                 break

@@ -5,7 +5,8 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-from .camera import prepare_sampler, sample_primary_rays, splat
+from .camera import AA_MODES
+from .frame import AASettings, FrameStats, render_frame
 from .lights import SHADINGS, SHADOWS, Lighting, build_light_table
 from .wavefront import Wavefront
 
@@ -69,6 +70,32 @@ def define() -> type:
          * - hide_emitters
            - |bool|
            - Hide emitters (and the environment) seen directly by the camera. (Default: false)
+         * - aa
+           - |string|
+           - Antialiasing. ``sampler``: ``spp`` samples per pixel placed by the scene's sampler and
+             filtered by the film's filter. ``grid``: ``aa_grid x aa_grid`` samples at the cell centres
+             of each pixel (``spp`` is ignored). ``jitter``: the same cells, each sample at a random
+             place inside its cell, ``spp`` such grids. ``adaptive``: Whitted's adaptive
+             supersampling: pixel corners (shared between neighbours) and centres first, then
+             subdivision where the samples differ by more than ``aa_threshold``, down to
+             ``aa_max_level``. Grid, jitter and adaptive are box filtered. (Default: sampler)
+         * - aa_grid
+           - |int|
+           - Cells per side of the grid and jitter patterns (the seed's 3 x 3 and 4 x 4). (Default: 3)
+         * - aa_threshold
+           - |spectrum|
+           - Per-channel contrast :math:`(max - min) / (max + min)` above which adaptive sampling
+             subdivides. (Default: 0.25, 0.2, 0.4, Rayshade's)
+         * - aa_max_level
+           - |int|
+           - Deepest subdivision of adaptive sampling: a pixel gets at most
+             :math:`2^{level} \times 2^{level}` centre samples. (Default: 2)
+         * - memory_budget
+           - |float|
+           - Megabytes the wavefront may use: larger renders are split into passes of whole rows.
+             Grid, jitter and adaptive give the same image bit for bit; in sampler mode each pass
+             seeds the scene's sampler anew, so the image is statistically the same but not
+             identical to a single pass. (Default: 1024)
          * - aovs
            - |string|
            - Comma-separated extra channels: ``depth`` (distance from the camera to the first hit
@@ -99,10 +126,17 @@ def define() -> type:
             ambient = props.get("ambient", 0.0)
             self.ambient = [float(ambient)] * 3 if isinstance(ambient, (int, float)) else [float(c) for c in ambient]
             self.aovs = parse_aovs(str(props.get("aovs", "")))
+            threshold = props.get("aa_threshold", [0.25, 0.2, 0.4])
+            threshold = [float(threshold)] * 3 if isinstance(threshold, (int, float)) else [float(c) for c in threshold]
+            self.aa = AASettings(mode=_choice(props, "aa", "sampler", AA_MODES), grid=int(props.get("aa_grid", 3)),
+                                 threshold=tuple(threshold), max_level=int(props.get("aa_max_level", 2)),
+                                 memory_budget_mb=float(props.get("memory_budget", 1024.0)))
+            if self.aa.grid < 1 or self.aa.max_level < 0 or self.aa.memory_budget_mb <= 0:
+                raise ValueError("whitted: 'aa_grid' must be >= 1, 'aa_max_level' >= 0 and 'memory_budget' > 0")
             lighting = Lighting(self.shading, self.shadows, max_segments=max(2 * self.max_depth, 8))
             self.wavefront = Wavefront(self.max_depth, lighting, self.ambient, self.hide_emitters)
             self._tables = {}
-            self.last_ray_count = 0  # rays cast by the last render() call
+            self.stats = FrameStats()  # what the last render() cost
 
         def aov_names(self):
             return [c for name in self.aovs for c in AOV_CHANNELS[name]]
@@ -113,18 +147,20 @@ def define() -> type:
                 self._tables = {key: build_light_table(scene, self.area_samples, self.shading == "physical")}
             return self._tables[key]
 
-        def trace(self, scene: mi.Scene, ray: mi.Ray3f, seed: int = 0, progress=None):
+        @property
+        def last_ray_count(self) -> int:
+            """Rays cast by the last render() call."""
+            return self.stats.rays
+
+        def trace(self, scene: mi.Scene, ray: mi.Ray3f, seed: int = 0, ids=None, progress=None):
             """Trace a batch of rays; returns a :class:`TraceResult` (radiance, alpha, AOVs, rays).
 
-            ``progress(depth, live_rays)``, when given, is called after each depth of the tree.
+            ``ids`` key each tree's random numbers (default: the lane index); ``progress(fraction)``,
+            when given, is called after each depth of the tree.
             """
-            return self.wavefront.trace(scene, self.light_table(scene), ray, seed, progress)
+            return self.wavefront.trace(scene, self.light_table(scene), ray, seed, ids, progress)
 
-        @staticmethod
-        def _count(rays) -> int:
-            return int(dr.sum(mi.UInt64(rays)).numpy().item())
-
-        def _aov_values(self, result, spp: int) -> list:
+        def _aov_values(self, result) -> list:
             out = []
             for name in self.aovs:
                 if name == "depth":
@@ -134,49 +170,32 @@ def define() -> type:
                 elif name == "albedo":
                     out += [result.albedo.x, result.albedo.y, result.albedo.z]
                 elif name == "rays":
-                    out.append(mi.Float(result.rays) * spp)  # replaced by exact counts after develop
+                    out.append(mi.Float(result.rays))  # replaced by the exact per-pixel count after develop
             return out
 
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True, progress=None):
+            """Render the frame (Mitsuba's ``Integrator.render``, plus ``progress(fraction) -> stop?``).
+
+            Raises :class:`~whitted_plugin.integrators.frame.RenderCancelled` when ``progress``
+            returned true, after the pass that was running.
+            """
             if isinstance(sensor, int):
                 sensor = scene.sensors()[sensor]
-            film = sensor.film()
+            spp = spp or sensor.sampler().sample_count()
+            self.stats = FrameStats()
             with dr.suspend_grad():
-                sampler, spp = prepare_sampler(sensor, int(seed), spp)
-                film.prepare(self.aov_names())
-                primary = sample_primary_rays(sensor, sampler, spp)
-                result = self.trace(scene, primary.ray, int(seed), progress)
-                # Cameras start rays on the near-clip plane: measure depth from the camera instead.
-                eye = mi.Point3f(sensor.world_transform().translation())
-                near = dr.dot(primary.ray.o - eye, primary.ray.d)
-                result.depth = dr.select(result.depth > 0, result.depth + near, 0.0)
-                self.last_ray_count = self._count(result.rays)
-                block = film.create_block()
-                splat(film, block, primary, result.L, result.valid, self._aov_values(result, spp))
-                film.put_block(block)
-                if not develop:
-                    return block.tensor()
-                image = film.develop()
-                if "rays" in self.aovs:
-                    image = self._exact_ray_counts(image, film, primary, result.rays)
+                def trace(rays, ids, on_depth):
+                    return self.trace(scene, mi.Ray3f(rays), int(seed), ids, on_depth)
+
+                image = render_frame(trace, self.aov_names(), self._aov_values, scene, sensor, int(seed), spp,
+                                     self.aa, progress, self.stats, develop)
                 if evaluate:
                     dr.eval(image)
                 return image
 
-        @staticmethod
-        def _exact_ray_counts(image, film, primary, rays):
-            """Replace the filtered ray-count channel by the exact number of rays per pixel."""
-            w, h = film.crop_size()
-            counts = dr.zeros(mi.Float, w * h)
-            dr.scatter_add(counts, mi.Float(rays), primary.pixel, primary.inside)
-            channels = image.shape[2]
-            data = image.array
-            dr.scatter(data, counts, dr.arange(mi.UInt32, w * h) * channels + (channels - 1))
-            return mi.TensorXf(data, image.shape)
-
         def sample(self, scene, sampler, ray, medium=None, active=True):
             result = self.trace(scene, mi.Ray3f(ray))
-            return result.L, result.valid, self._aov_values(result, 1)
+            return result.L, result.valid, self._aov_values(result)
 
         def to_string(self):
             return (f"WhittedIntegrator[max_depth={self.max_depth}, shading={self.shading}, "

@@ -1,0 +1,9 @@
+"""Exceptions a caller of the renderer may want to catch (importable without a Mitsuba variant)."""
+
+
+class RenderCancelled(Exception):
+    """The progress callback asked to stop; raised after the pass that was running."""
+
+    def __init__(self, done: int, total: int):
+        super().__init__(f"render cancelled after pass {done} of {total}")
+        self.done, self.total = done, total
