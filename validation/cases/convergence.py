@@ -14,7 +14,9 @@ Expected slopes of the RMS error of one pixel crossed by an edge, against N samp
 * adaptive supersampling: at least the grid's rate.
 
 When the integrator has an ``aa`` parameter (issue 4), its modes ``grid``, ``jitter`` and
-``adaptive`` are measured; otherwise the integrator's default (the scene's sampler) is measured
+``adaptive`` are measured, with N = n x n cells (``aa_grid = n``; adaptive refines edge pixels down
+to ``aa_max_level = log2 n`` with a low threshold, so N counts the samples of an edge pixel);
+otherwise the integrator's default (the scene's sampler) is measured
 with Mitsuba's ``independent``, ``stratified`` and non-jittered ``stratified`` samplers, and the
 case says so.
 """
@@ -56,25 +58,31 @@ def convergence(q: Quality) -> Outcome:
     edge = (exact > 0) & (exact < 1)
     use_aa = _has_aa()
     if use_aa:
-        modes = {"grid": ({"aa": "grid"}, None), "jitter": ({"aa": "jitter"}, None),
-                 "adaptive": ({"aa": "adaptive"}, None)}
+        # N samples per edge pixel: an n x n grid (n = sqrt N), or adaptive refinement down to n x n.
+        modes = {"grid": (lambda n: {"aa": "grid", "aa_grid": n}, None),
+                 "jitter": (lambda n: {"aa": "jitter", "aa_grid": n}, None),
+                 "adaptive": (lambda n: {"aa": "adaptive", "aa_max_level": int(np.log2(n)), "aa_threshold": 0.01},
+                              None)}
     else:
-        modes = {"independent": ({}, {"type": "independent"}),
-                 "jitter": ({}, {"type": "stratified", "jitter": True}),
-                 "grid": ({}, {"type": "stratified", "jitter": False})}
+        modes = {"independent": (lambda n: {}, {"type": "independent"}),
+                 "jitter": (lambda n: {}, {"type": "stratified", "jitter": True}),
+                 "grid": (lambda n: {}, {"type": "stratified", "jitter": False})}
     series, metrics, last = {}, [], {}
     for mode, (params, sampler) in modes.items():
         errs = []
         for spp in q.conv_spp:
             e2 = []
-            seeds = 1 if mode == "grid" else q.conv_seeds
+            seeds = 1 if mode in ("grid", "adaptive") else q.conv_seeds
+            n = round(np.sqrt(spp))
             for seed in range(seeds):
                 smp = dict(sampler or {"type": "independent"}, sample_count=spp)
-                scene = {"type": "scene", "integrator": dict({"type": "whitted", "max_depth": 1}, **params),
+                # An emitter of radiance 1 on black: each pixel's value is the sphere's coverage.
+                scene = {"type": "scene", "integrator": dict({"type": "whitted", "max_depth": 1}, **params(n)),
                          "sensor": R.sensor(CAMERA, res, res, smp, alpha=True),
                          "ball": {"type": "sphere", "center": list(CENTRE), "radius": RADIUS,
-                                  "bsdf": {"type": "diffuse"}}}
-                cov = R.render(scene, spp=spp, seed=seed).channel("A")
+                                  "bsdf": {"type": "diffuse", "reflectance": 0.0},
+                                  "emitter": {"type": "area", "radiance": 1.0}}}
+                cov = R.render(scene, spp=1 if use_aa else spp, seed=seed).channel("R")
                 e2.append(float(np.mean((cov[edge] - exact[edge]) ** 2)))
                 last[mode] = cov
             errs.append(float(np.sqrt(np.mean(e2))))
