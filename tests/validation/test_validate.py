@@ -17,11 +17,6 @@ import pytest
 from validation.cases import ALL
 
 ROOT = Path(__file__).resolve().parents[2]
-KNOWN_FAILING = {
-    # Seen failing: first the add-on's Depth pass was clip_start (0.1) too far; after the add-on's fix,
-    # a remaining mean depth difference of 3e-3 (99th percentile 11%) near outlines. See the report.
-    "blender_cycles": "the Blender add-on's Depth pass does not yet agree with Cycles' within 2e-3",
-}
 
 
 @pytest.fixture(scope="module")
@@ -48,17 +43,8 @@ def test_quick_suite_runs_and_results_are_complete(quick_report):
     all_pass = all(c["status"] in ("pass", "skip") for c in results["cases"])
     assert results["passed"] == all_pass
     assert proc.returncode == (0 if all_pass else 1), proc.stdout + proc.stderr
-    unexpected = [c["name"] for c in results["cases"]
-                  if c["status"] not in ("pass", "skip") and c["name"] not in KNOWN_FAILING]
-    assert not unexpected, proc.stdout + proc.stderr
-
-
-@pytest.mark.parametrize("name", sorted(KNOWN_FAILING))
-def test_known_failing_case(quick_report, name):
-    results = json.loads((quick_report[1] / "results.json").read_text())
-    case = next(c for c in results["cases"] if c["name"] == name)
-    if case["status"] != "pass":
-        pytest.xfail(f"{name}: {KNOWN_FAILING[name]}")
+    failing = [c["name"] for c in results["cases"] if c["status"] not in ("pass", "skip")]
+    assert not failing, proc.stdout + proc.stderr
 
 
 def test_only_and_exit_status():

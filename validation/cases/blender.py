@@ -175,14 +175,20 @@ def cycles_case(q: Quality) -> Outcome:
     cyc = 0.5 * (c1 + c2)
     depth_c = _pick(cyc1, "Depth.Z", "Z")
     depth_w = _pick(ours, "Depth.Z", "depth.Z", "Z")
-    # Pixels covered by geometry in both, away from outlines (a pixel and its 4 neighbours all hit):
-    # there both passes are pixel means of the same smooth planar Z.
+    # Pixels covered by geometry in both, away from outlines (a pixel and its 4 neighbours all hit,
+    # and no occlusion edge: Cycles' depth within 2 % of each neighbour's): there both passes are
+    # pixel means of the same smooth planar Z. At an occlusion edge a pixel mixes two depths in
+    # proportions that the two renderers' different sample positions estimate differently.
     both = (depth_c < 1e9) & (depth_w > 0) & (depth_w < 1e9)
     hit = both.copy()
-    hit[1:] &= both[:-1]
-    hit[:-1] &= both[1:]
-    hit[:, 1:] &= both[:, :-1]
-    hit[:, :-1] &= both[:, 1:]
+    smooth = np.ones_like(both)
+    for sl_a, sl_b in (((slice(1, None),), (slice(None, -1),)), ((slice(None, -1),), (slice(1, None),)),
+                       ((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
+                       ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
+        hit[sl_a] &= both[sl_b]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            smooth[sl_a] &= np.abs(depth_c[sl_a] - depth_c[sl_b]) <= 0.02 * depth_c[sl_a]
+    hit &= smooth
     rel = np.abs(depth_w[hit] - depth_c[hit]) / depth_c[hit]
     depth_err = float(np.mean(rel)) if hit.any() else float("inf")
     var_pixel = 0.5 * (c1 - c2) ** 2  # an unbiased estimate of one render's variance, per pixel
