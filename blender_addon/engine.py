@@ -40,8 +40,12 @@ class WhittedEngineBase:
         LAST_RENDER.clear()
         try:
             self._render(depsgraph)
-        except pipeline.Cancelled:
-            LAST_RENDER["cancelled"] = True
+        except pipeline.Cancelled as e:  # Escape before any image was finished: nothing to show
+            LAST_RENDER.update(cancelled=True, passes=e.done, passes_total=e.total, primary=e.primary)
+            # A blank result: Blender (5.0, headless) crashes saving a render that never had one.
+            result = self.begin_result(0, 0, int(self.resolution_x), int(self.resolution_y),
+                                       layer=depsgraph.view_layer.name)
+            self.end_result(result)
         except Exception as e:  # a failed render must reach the user, not only the console
             traceback.print_exc()
             LAST_RENDER["error"] = message = f"Whitted: {_one_line(e)}"
@@ -65,8 +69,7 @@ class WhittedEngineBase:
             start = time.perf_counter()
             summary = export.write_stage(depsgraph, path, resolution=size, camera_object=camera,
                                          is_preview=self.is_preview,
-                                         integrator={**export.integrator_settings(settings, self.is_preview),
-                                                     "spp": settings.samples})
+                                         integrator=export.usd_settings(settings, self.is_preview))
             LAST_RENDER["export_seconds"] = time.perf_counter() - start
             warnings = LAST_RENDER["warnings"] = list(summary.warnings)
             stats = f"{summary.meshes} meshes, {summary.instances} instances, {summary.lights} lights"
@@ -87,8 +90,9 @@ class WhittedEngineBase:
         finally:
             shutil.rmtree(folder, ignore_errors=True)
         self._write_result(depsgraph, frame, crop or (0, 0, *size))
-        LAST_RENDER.update(passes=frame.passes, samples=frame.samples, rays=frame.rays,
-                           render_seconds=frame.seconds, cancelled=frame.cancelled,
+        LAST_RENDER.update(passes=frame.passes, calls=frame.calls, samples=frame.samples, rays=frame.rays,
+                           refined=frame.refined, aa=opts.integrator["aa"], render_seconds=frame.seconds,
+                           cancelled=frame.cancelled,
                            seconds=time.perf_counter() - start)
         self.update_stats(stats, f"Done: {frame.rays} rays in {frame.seconds:.2f} s")
 
@@ -134,8 +138,7 @@ def render_options(scene, settings, size, crop, summary, camera, is_preview) -> 
         seed=settings.seed, integrator=integrator,
         transparent=bool(scene.render.film_transparent) or is_preview,
         meters_per_unit=summary.meters_per_unit,
-        camera_rotation=[[float(rot[r][c]) for c in range(3)] for r in range(3)],
-        pass_lanes=settings.pass_lanes * 1024)
+        camera_rotation=[[float(rot[r][c]) for c in range(3)] for r in range(3)])
 
 
 def _rect(image: np.ndarray) -> np.ndarray:

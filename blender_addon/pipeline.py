@@ -10,12 +10,53 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-DEFAULT_PASS_LANES = 1 << 22  # samples per pass: 4M lanes keep each evaluated float array at 16 MiB
 BACKGROUND_DEPTH = 1.0e10  # what Cycles writes in the Depth pass where no surface is hit
+
+# The add-on's antialiasing modes and the integrator's ``aa`` they use.
+AA_MODES = {"RANDOM": "sampler", "STRATIFIED": "sampler", "GRID": "grid", "JITTER": "jitter",
+            "ADAPTIVE": "adaptive", "NONE": "grid"}
+# Modes whose samples can be split over several integrator.render calls (each call a statistically
+# independent set of samples, so any prefix of calls is an image); a grid repeats, and adaptive
+# sampling decides per pixel, so those are one call each.
+SPLITTABLE = ("RANDOM", "STRATIFIED", "JITTER")
 
 
 class Cancelled(Exception):
-    """The user pressed Escape."""
+    """The user pressed Escape before any image was finished."""
+
+    def __init__(self, done: int = 0, total: int = 0, primary: int = 0):
+        super().__init__(f"cancelled after pass {done} of {total}")
+        self.done, self.total, self.primary = done, total, primary  # primary: camera samples traced
+
+
+@dataclass
+class AAPlan:
+    """How an antialiasing mode and a sample count map onto the integrator."""
+
+    aa: str  # the integrator's aa
+    grid: int  # aa_grid
+    spp: int  # the integrator's spp, all calls together (sampler: samples, jitter: grids; else 1)
+    samples: int  # camera samples per pixel (adaptive: at least; it refines where pixels differ)
+
+
+def aa_plan(antialiasing: str, samples: int, jitter_grid: int = 2) -> AAPlan:
+    samples = max(1, int(samples))
+    n = max(1, round(math.sqrt(samples)))
+    if antialiasing == "RANDOM":
+        return AAPlan("sampler", n, samples, samples)
+    if antialiasing == "STRATIFIED":
+        return AAPlan("sampler", n, n * n, n * n)
+    if antialiasing == "GRID":
+        return AAPlan("grid", n, 1, n * n)
+    if antialiasing == "NONE":
+        return AAPlan("grid", 1, 1, 1)
+    if antialiasing == "JITTER":
+        g = max(1, int(jitter_grid))
+        grids = max(1, round(samples / (g * g)))
+        return AAPlan("jitter", g, grids, grids * g * g)
+    if antialiasing == "ADAPTIVE":
+        return AAPlan("adaptive", n, 1, 2)  # a pixel's centre and its share of the corner lattice
+    raise ValueError(f"unknown antialiasing mode {antialiasing!r}")
 
 
 @dataclass
@@ -23,13 +64,16 @@ class RenderOptions:
     resolution: tuple[int, int]  # the full frame, percentage applied
     crop: tuple[int, int, int, int] | None = None  # x, y from the top, width, height
     samples: int = 4
-    antialiasing: str = "STRATIFIED"  # NONE | GRID | STRATIFIED | RANDOM
+    antialiasing: str = "STRATIFIED"  # a key of AA_MODES
     seed: int = 0
-    integrator: dict = field(default_factory=lambda: {"type": "whitted"})
+    integrator: dict = field(default_factory=lambda: {"type": "whitted"})  # aa settings included
     transparent: bool = False
     meters_per_unit: float = 1.0
     camera_rotation: list | None = None  # Blender camera-to-world rotation (3x3), for the Normal pass
-    pass_lanes: int = DEFAULT_PASS_LANES
+
+    @property
+    def memory_budget_mb(self) -> float:
+        return float(self.integrator.get("memory_budget", 1024.0))
 
 
 @dataclass
@@ -38,29 +82,30 @@ class Frame:
     depth: np.ndarray  # (h, w) planar camera-space Z in Blender units, 1e10 on the background
     normal: np.ndarray  # (h, w, 3) world-space normals in Blender's frame
     rays: int
-    passes: int
-    samples: int
+    passes: int  # the integrator's passes, all calls together
+    samples: int  # camera samples per pixel (adaptive: on average)
     seconds: float
-    cancelled: bool = False  # Escape after some passes: the image holds those passes
+    cancelled: bool = False  # Escape after some calls: the image holds those calls' samples
+    calls: int = 1  # integrator.render calls
+    refined: list = field(default_factory=list)  # adaptive: cells refined per level
 
 
-def sampler_dict(antialiasing: str, samples: int) -> tuple[dict, int]:
-    """The Mitsuba sampler for an antialiasing mode, and the samples per pixel it takes."""
-    if antialiasing == "NONE":
-        return {"type": "stratified", "sample_count": 1, "jitter": False}, 1
-    if antialiasing in ("GRID", "STRATIFIED"):
-        n = max(1, round(math.sqrt(samples))) ** 2
-        return {"type": "stratified", "sample_count": n, "jitter": antialiasing == "STRATIFIED"}, n
-    if antialiasing == "RANDOM":
-        return {"type": "independent", "sample_count": samples}, samples
-    raise ValueError(f"unknown antialiasing mode {antialiasing!r}")
+def sampler_dict(antialiasing: str, spp: int) -> dict:
+    """The Mitsuba sampler: it places the samples in the two sampler modes (and seeds nothing else)."""
+    if antialiasing == "STRATIFIED":
+        return {"type": "stratified", "sample_count": int(spp), "jitter": True}
+    return {"type": "independent", "sample_count": int(spp)}
 
 
-def pass_plan(antialiasing: str, spp: int, pixels: int, lanes: int) -> list[int]:
-    """Samples per pixel of each pass. A regular grid cannot be split (its passes would repeat)."""
-    if antialiasing in ("NONE", "GRID"):
+def call_plan(antialiasing: str, spp: int, lanes_per_spp: int, budget_lanes: int) -> list[int]:
+    """The integrator spp of each render call: as many as fit one integrator pass over the frame
+    (so that Escape keeps every finished call), and one call for grid and adaptive.
+
+    ``lanes_per_spp``: the wavefront lanes of one spp over the frame (pixels, times the cells of a
+    grid for jitter); ``budget_lanes``: the lanes of one integrator pass."""
+    if antialiasing not in SPLITTABLE:
         return [spp]
-    per = max(1, min(spp, lanes // max(pixels, 1)))
+    per = max(1, min(spp, budget_lanes // max(lanes_per_spp, 1)))
     if antialiasing == "STRATIFIED":
         per = max(1, math.isqrt(per)) ** 2
     plan = [per] * (spp // per)
@@ -77,7 +122,8 @@ def _find_sensor(scene_dict: dict) -> dict:
 
 
 def load(usd_path: str, opts: RenderOptions, variant: str, warnings: list | None = None):
-    """The Mitsuba scene of a written USD file, with the film and sampler the options ask for.
+    """The Mitsuba scene of a written USD file, with the film and sampler the options ask for, and
+    the integrator's spp (all calls together).
 
     The reader's warnings are appended to ``warnings``."""
     import mitsuba as mi
@@ -92,8 +138,8 @@ def load(usd_path: str, opts: RenderOptions, variant: str, warnings: list | None
         warnings += [str(w) for w in translation.report.warnings]
     scene_dict = translation.scene
     sensor = _find_sensor(scene_dict)
-    sampler, spp = sampler_dict(opts.antialiasing, opts.samples)
-    sensor["sampler"] = sampler
+    plan = aa_plan(opts.antialiasing, opts.samples, int(opts.integrator.get("aa_grid", 2)))
+    sensor["sampler"] = sampler_dict(opts.antialiasing, plan.spp)
     w, h = opts.resolution
     film = {"type": "hdrfilm", "width": int(w), "height": int(h), "pixel_format": "rgba",
             "rfilter": {"type": "box"}, "sample_border": False}
@@ -101,52 +147,72 @@ def load(usd_path: str, opts: RenderOptions, variant: str, warnings: list | None
         x, y, cw, ch = opts.crop
         film.update(crop_offset_x=int(x), crop_offset_y=int(y), crop_width=int(cw), crop_height=int(ch))
     sensor["film"] = film
-    return mi.load_dict(scene_dict, parallel=False), spp
+    return mi.load_dict(scene_dict, parallel=False), plan.spp
 
 
 def render(scene, spp: int, opts: RenderOptions, progress=None, should_stop=None) -> Frame:
-    """Render in passes; ``progress(fraction, text)``; ``should_stop()`` is asked after every depth."""
+    """Render with the integrator's own antialiasing; ``progress(fraction, text)``.
+
+    ``should_stop()`` is asked whenever the integrator reports progress (after each depth of the
+    ray tree and each pass). Sampler and jitter modes are split into calls of fewer spp with their
+    own seeds: Escape keeps the calls that finished. Grid and adaptive are one call, stopped after
+    its current pass; with nothing finished that is :class:`Cancelled`."""
+    from whitted_plugin import RenderCancelled
+    from whitted_plugin.integrators.passes import BYTES_PER_LANE  # the integrator's own pass sizing
+
     start = time.perf_counter()
     sensor = scene.sensors()[0]
     integrator = scene.integrator()
     cw, ch = (int(v) for v in sensor.film().crop_size())
-    plan = pass_plan(opts.antialiasing, spp, cw * ch, opts.pass_lanes)
-    max_depth = int(opts.integrator.get("max_depth", 8))
-    total, rays, done, cancelled = None, 0, 0, False
+    mode = opts.antialiasing
+    aa = AA_MODES[mode]
+    grid = int(integrator.aa.grid) if aa == "jitter" else 1
+    plan = call_plan(mode, spp, cw * ch * grid * grid, int(opts.memory_budget_mb * 2**20 / BYTES_PER_LANE))
+    label = {"sampler": f"{spp} samples", "jitter": f"{spp} jittered {grid}x{grid} grids",
+             "grid": f"{integrator.aa.grid}x{integrator.aa.grid} grid", "adaptive": "adaptive"}[aa]
+    total, rays, passes, primary, done, calls, cancelled = None, 0, 0, 0, 0, 0, False
+    refined: list = []
     for i, n in enumerate(plan):
-        def on_progress(*args, i=i):
-            # The integrator reports progress(fraction) (answer True to stop after its current
-            # pass) or, in its first version, progress(depth, live_rays) (stop by raising).
-            if len(args) == 1:
-                fraction, text = float(args[0]), f"Pass {i + 1}/{len(plan)}, {float(args[0]):.0%}"
-            else:
-                depth, live = args
-                fraction = min(depth / max_depth, 1.0)
-                text = f"Pass {i + 1}/{len(plan)}, depth {depth}, {int(live)} live rays"
+        def on_progress(fraction, i=i):
+            fraction = min(max(float(fraction), 0.0), 1.0)
             if progress is not None:
-                progress((i + fraction) / len(plan), text)
+                head = f"Pass {i + 1}/{len(plan)}, " if len(plan) > 1 else ""
+                progress((i + fraction) / len(plan), f"{head}{label}, {fraction:.0%}")
             if should_stop is not None and should_stop():
-                if len(args) == 1:
-                    return True
-                raise Cancelled
+                if aa == "adaptive":
+                    # The integrator's adaptive mode does not act on the answer (it traces all its
+                    # levels): stop it from here, between two of its passes.
+                    raise Cancelled(i, len(plan))
+                return True  # the integrator stops after its current pass (RenderCancelled)
             return False
-        try:
-            if should_stop is not None and should_stop():
-                raise Cancelled
-            image = integrator.render(scene, sensor, seed=opts.seed * 1000003 + i, spp=n, progress=on_progress)
-        except Exception as e:
-            if not isinstance(e, Cancelled) and type(e).__name__ != "RenderCancelled":
-                raise
+
+        if should_stop is not None and should_stop():
             if total is None:
-                raise Cancelled from None
+                raise Cancelled(i, len(plan))
+            cancelled = True
+            break
+        try:
+            image = integrator.render(scene, sensor, seed=opts.seed * 1000003 + i, spp=n, progress=on_progress)
+        except RenderCancelled as e:
+            if total is None:
+                raise Cancelled(e.done, e.total, int(integrator.stats.samples)) from None
+            cancelled = True
+            break
+        except Cancelled as e:
+            if total is None:
+                e.primary = int(integrator.stats.primary)
+                raise
             cancelled = True
             break
         arr = np.array(image, dtype=np.float64) * n
         total = arr if total is None else total + arr
-        rays += int(getattr(integrator, "last_ray_count", 0))
+        stats = integrator.stats
+        rays, passes, primary = rays + int(stats.rays), passes + int(stats.passes), primary + int(stats.primary)
+        refined = [int(r) for r in stats.refined]
         done += n
+        calls += 1
         if progress is not None:
-            progress((i + 1) / len(plan), f"Pass {i + 1}/{len(plan)} done")
+            progress((i + 1) / len(plan), f"Pass {i + 1}/{len(plan)} done" if len(plan) > 1 else "Done")
     image = (total / done).astype(np.float32)
     # Channels: R, G, B, A, then the AOVs "depth,normal" in that order.
     combined = np.ascontiguousarray(image[..., :4])
@@ -155,7 +221,8 @@ def render(scene, spp: int, opts: RenderOptions, progress=None, should_stop=None
     t = image[..., 4]
     n_mi = image[..., 5:8]
     depth, normal = _blender_depth_normal(sensor, t, n_mi, opts)
-    return Frame(combined, depth, normal, rays, i + 1 - cancelled, done, time.perf_counter() - start, cancelled)
+    return Frame(combined, depth, normal, rays, passes, round(primary / max(cw * ch, 1), 3),
+                 time.perf_counter() - start, cancelled, calls, refined)
 
 
 def _blender_depth_normal(sensor, t: np.ndarray, n_mi: np.ndarray, opts: RenderOptions):

@@ -5,11 +5,19 @@ Whitted parameters (``material.whitted``)."""
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, PointerProperty
 
+# Explicit numbers: a .blend file stores the number, and these keep the first version's meaning.
 ANTIALIASING = [
-    ("NONE", "None", "One ray through each pixel's centre (the samples count is ignored)"),
-    ("GRID", "Regular grid", "Supersampling on a regular n x n grid inside each pixel"),
-    ("STRATIFIED", "Stratified", "One jittered sample in each cell of an n x n grid"),
-    ("RANDOM", "Random", "Independent uniform samples"),
+    ("RANDOM", "Random", "Sampler: independent uniform samples (Mitsuba's independent sampler), Samples per "
+     "pixel", 3),
+    ("STRATIFIED", "Stratified", "Sampler: one random sample in each cell of an n x n grid, n = round(sqrt("
+     "Samples)) (Mitsuba's stratified sampler)", 2),
+    ("GRID", "Grid", "The cell centres of an n x n grid in each pixel, n = round(sqrt(Samples)); the same "
+     "samples every render", 1),
+    ("JITTER", "Jitter", "Grids of Jitter Cells x Jitter Cells, each sample placed randomly in its cell; as "
+     "many grids as make about Samples", 4),
+    ("ADAPTIVE", "Adaptive", "Whitted's adaptive supersampling: pixel corners and centres, subdivided where "
+     "they differ by more than the threshold (Samples is not used)", 5),
+    ("NONE", "None", "One ray through each pixel's centre (Samples is not used)", 0),
 ]
 BACKENDS = [
     ("AUTO", "Automatic", "CUDA on a usable NVIDIA GPU, else the CPU (LLVM)"),
@@ -25,6 +33,14 @@ class WhittedRenderSettings(bpy.types.PropertyGroup):
                                  "previews", default=1, min=1, max=64)
     antialiasing: EnumProperty(name="Antialiasing", items=ANTIALIASING, default="STRATIFIED",
                                description="Where the samples of a pixel go")
+    jitter_grid: IntProperty(name="Jitter Cells", description="Cells per side of a jittered grid", default=2,
+                             min=1, max=16)
+    aa_threshold: FloatVectorProperty(name="Threshold", size=3, min=0.0, max=1.0, default=(0.25, 0.2, 0.4),
+                                      description="Adaptive: per-channel (red, green, blue) contrast "
+                                      "(max - min) / (max + min) above which a cell is subdivided")
+    aa_max_level: IntProperty(name="Max Level", default=2, min=0, max=6,
+                              description="Adaptive: deepest subdivision, up to 2^level x 2^level samples "
+                              "in a pixel")
     max_depth: IntProperty(name="Max Depth", description="Longest chain of rays, the eye ray included",
                            default=8, min=1, max=64)
     shading: EnumProperty(name="Shading", default="physical", items=[
@@ -43,9 +59,9 @@ class WhittedRenderSettings(bpy.types.PropertyGroup):
                                 description="Hide lights and the world seen directly by the camera")
     backend: EnumProperty(name="Backend", items=BACKENDS, default="AUTO")
     seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the sample positions")
-    pass_lanes: IntProperty(name="Pass Size", default=4096, min=1, max=1 << 20, subtype="UNSIGNED",
-                            description="Thousands of samples (1024) traced per pass: bounds memory, and "
-                            "Escape stops the render within one pass")
+    memory_budget: IntProperty(name="Memory Budget", default=1024, min=1, soft_max=16384, subtype="UNSIGNED",
+                               description="Megabytes a pass may use: larger renders run in more passes "
+                               "(Escape stops after the current pass)")
 
 
 class WhittedMaterialSettings(bpy.types.PropertyGroup):

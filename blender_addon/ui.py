@@ -45,8 +45,13 @@ class WHITTED_RENDER_PT_sampling(WhittedButtonsPanel, bpy.types.Panel):
         col = layout.column()
         col.prop(s, "antialiasing")
         sub = col.column()
-        sub.active = s.antialiasing != "NONE"
+        sub.active = s.antialiasing not in ("NONE", "ADAPTIVE")
         sub.prop(s, "samples")
+        if s.antialiasing == "JITTER":
+            col.prop(s, "jitter_grid")
+        if s.antialiasing == "ADAPTIVE":
+            col.prop(s, "aa_threshold")
+            col.prop(s, "aa_max_level")
         col.prop(s, "preview_samples")
         col.prop(s, "seed")
 
@@ -80,7 +85,7 @@ class WHITTED_RENDER_PT_performance(WhittedButtonsPanel, bpy.types.Panel):
         layout.use_property_split = True
         s = context.scene.whitted
         layout.prop(s, "backend")
-        layout.prop(s, "pass_lanes")
+        layout.prop(s, "memory_budget")
         problem = backend.problem(s.backend)
         if problem:
             layout.label(text=problem, icon="ERROR")

@@ -69,7 +69,7 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
     summary = write_to_stage(depsgraph, stage, resolution=resolution or render_size(scene.render),
                              camera_object=camera_object or scene.camera, is_preview=is_preview)
     if integrator is None and getattr(scene, "whitted", None) is not None:
-        integrator = {**integrator_settings(scene.whitted), "spp": int(scene.whitted.samples)}
+        integrator = usd_settings(scene.whitted)
     if integrator:
         _write_integrator(stage, integrator)
     stage.GetRootLayer().Save()
@@ -150,7 +150,12 @@ def write_to_stage(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is
 
 
 def integrator_settings(settings, is_preview: bool = False) -> dict:
-    """The ``whitted`` integrator dictionary for the scene's Whitted settings (``scene.whitted``)."""
+    """The ``whitted`` integrator dictionary for the scene's Whitted settings (``scene.whitted``);
+    previews use stratified sampling."""
+    from ..pipeline import aa_plan
+
+    mode = "STRATIFIED" if is_preview else settings.antialiasing
+    plan = aa_plan(mode, settings.preview_samples if is_preview else settings.samples, settings.jitter_grid)
     return {
         "type": "whitted",
         "max_depth": min(settings.max_depth, 4) if is_preview else int(settings.max_depth),
@@ -159,13 +164,31 @@ def integrator_settings(settings, is_preview: bool = False) -> dict:
         "shadows": settings.shadows,
         "area_samples": min(settings.area_samples, 4) if is_preview else int(settings.area_samples),
         "hide_emitters": bool(settings.hide_emitters),
+        "aa": plan.aa,
+        "aa_grid": plan.grid,
+        "aa_threshold": [float(c) for c in settings.aa_threshold],
+        "aa_max_level": int(settings.aa_max_level),
+        "memory_budget": float(settings.memory_budget),
     }
+
+
+def usd_settings(settings, is_preview: bool = False) -> dict:
+    """What goes on ``/Render/settings`` as ``whitted:*``: the integrator's settings and its spp
+    (sampler: samples, jitter: grids), so that ``whitted render FILE`` renders what the engine does."""
+    from ..pipeline import aa_plan
+
+    mode = "STRATIFIED" if is_preview else settings.antialiasing
+    plan = aa_plan(mode, settings.preview_samples if is_preview else settings.samples, settings.jitter_grid)
+    return {**integrator_settings(settings, is_preview), "spp": plan.spp}
 
 
 _INTEGRATOR_TYPES = {"max_depth": Sdf.ValueTypeNames.Int, "shading": Sdf.ValueTypeNames.String,
                      "ambient": Sdf.ValueTypeNames.Color3f, "shadows": Sdf.ValueTypeNames.String,
                      "area_samples": Sdf.ValueTypeNames.Int, "hide_emitters": Sdf.ValueTypeNames.Bool,
+                     "aa": Sdf.ValueTypeNames.String, "aa_grid": Sdf.ValueTypeNames.Int,
+                     "aa_threshold": Sdf.ValueTypeNames.Color3f, "aa_max_level": Sdf.ValueTypeNames.Int,
                      "spp": Sdf.ValueTypeNames.Int}
+_COLOURS = ("ambient", "aa_threshold")
 
 
 def _write_integrator(stage: Usd.Stage, integrator: dict) -> None:
@@ -173,7 +196,7 @@ def _write_integrator(stage: Usd.Stage, integrator: dict) -> None:
     for name, vtype in _INTEGRATOR_TYPES.items():
         if name in integrator:
             value = integrator[name]
-            prim.CreateAttribute(f"whitted:{name}", vtype).Set(Gf.Vec3f(*value) if name == "ambient" else value)
+            prim.CreateAttribute(f"whitted:{name}", vtype).Set(Gf.Vec3f(*value) if name in _COLOURS else value)
 
 
 def _visible(inst, obj) -> bool:

@@ -225,6 +225,7 @@ def job_main(out: Path, zip_path: str) -> dict:
         res["renders"][case] = {"seconds": times, "last": dict(engine_module().LAST_RENDER)}
     res.update(export_and_compare(scene, out))
     res.update(border_renders(scene, out))
+    res.update(aa_modes(scene, out))
     res.update(cancel(scene, out))
     res.update(lifecycle())
     return res
@@ -301,9 +302,40 @@ def border_renders(scene, out: Path) -> dict:
     return {"border": {"min_x": 0.25, "max_x": 0.75, "min_y": 0.5, "max_y": 1.0}}
 
 
+AA_MODES = ("RANDOM", "STRATIFIED", "GRID", "JITTER", "ADAPTIVE", "NONE")
+
+
+def aa_modes(scene, out: Path) -> dict:
+    """The point scene in every antialiasing mode (16 samples), jitter split into calls too, and
+    the adaptive settings exported."""
+    SCENES["point"](scene)
+    comparable_settings(scene)
+    w = scene.whitted
+    w.samples, w.jitter_grid, w.aa_threshold, w.aa_max_level = 16, 2, (0.25, 0.2, 0.4), 2
+    res = {}
+    try:
+        for mode in AA_MODES:
+            w.antialiasing = mode
+            t = render(scene, "WHITTED", str(out / f"aa_{mode}.exr"))
+            res[mode] = dict(engine_module().LAST_RENDER, wall=t)
+        w.antialiasing = "JITTER"
+        w.memory_budget = 3  # 6990 lanes: one 2x2 grid over 48x36 per call
+        t = render(scene, "WHITTED", str(out / "aa_JITTER_split.exr"))
+        res["JITTER_split"] = dict(engine_module().LAST_RENDER, wall=t)
+        w.memory_budget = 1024
+        w.antialiasing, w.aa_threshold, w.aa_max_level = "ADAPTIVE", (0.1, 0.1, 0.1), 3
+        bpy.ops.whitted.export_usd(filepath=str(out / "adaptive.usda"))
+        t = render(scene, "WHITTED", str(out / "aa_ADAPTIVE_fine.exr"))
+        res["ADAPTIVE_fine"] = dict(engine_module().LAST_RENDER, wall=t)
+    finally:
+        w.antialiasing, w.samples, w.memory_budget = "STRATIFIED", 4, 1024
+        w.aa_threshold, w.aa_max_level = (0.25, 0.2, 0.4), 2
+    return {"aa": res}
+
+
 def cancel(scene, out: Path) -> dict:
-    """Escape cannot be pressed headless: an engine whose test_break answers True once the first
-    pass is done stands in for a user pressing it then."""
+    """Escape cannot be pressed headless: an engine whose test_break answers True once a quarter of
+    the render is done stands in for a user pressing it then."""
     base = engine_module().WhittedEngineBase
 
     class EscapeAfterFirstPass(base, bpy.types.RenderEngine):
@@ -313,20 +345,23 @@ def cancel(scene, out: Path) -> dict:
             return self.progress_fraction >= 0.25 - 1e-6
 
     bpy.utils.register_class(EscapeAfterFirstPass)
+    res = {}
     try:
         SCENES["point"](scene)
         comparable_settings(scene)
         w = scene.whitted
-        w.samples, w.antialiasing = 16, "RANDOM"
-        w.pass_lanes = math.ceil(SIZE[0] * SIZE[1] * 4 / 1024)  # 4 samples per pixel per pass
-        t = render(scene, "WHITTED", str(out / "full_passes.exr"))
-        full = dict(engine_module().LAST_RENDER, wall=t)
-        t = render(scene, "WHITTED_ESCAPE_TEST", str(out / "cancelled.exr"))
-        cancelled = dict(engine_module().LAST_RENDER, wall=t)
+        # Random: 16 samples in calls of 4 (6990 lanes per pass over 48x36): Escape keeps the first.
+        # Grid: 3x3 in passes of 9 rows (2 MB: 4660 lanes, 432 a row). Adaptive: 1 MB.
+        for mode, samples, budget in (("RANDOM", 16, 3), ("GRID", 9, 2), ("ADAPTIVE", 16, 1)):
+            w.samples, w.antialiasing, w.memory_budget = samples, mode, budget
+            t = render(scene, "WHITTED", str(out / f"full_{mode}.exr"))
+            full = dict(engine_module().LAST_RENDER, wall=t)
+            t = render(scene, "WHITTED_ESCAPE_TEST", str(out / f"cancelled_{mode}.exr"))
+            res[mode] = {"full": full, "cancelled": dict(engine_module().LAST_RENDER, wall=t)}
     finally:
         bpy.utils.unregister_class(EscapeAfterFirstPass)
-        scene.whitted.pass_lanes = 4096
-    return {"cancel": {"full": full, "cancelled": cancelled}}
+        w.memory_budget, w.antialiasing, w.samples = 1024, "STRATIFIED", 4
+    return {"cancel": res}
 
 
 def lifecycle() -> dict:

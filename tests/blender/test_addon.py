@@ -103,12 +103,72 @@ def test_percentage_border_and_crop(main_job):
 
 
 def test_escape_stops_within_one_pass(main_job):
-    full, cancelled = main_job["cancel"]["full"], main_job["cancel"]["cancelled"]
-    assert full["passes"] == 4 and not full["cancelled"]
-    assert cancelled["cancelled"] and cancelled["passes"] == 1
+    full, cancelled = main_job["cancel"]["RANDOM"]["full"], main_job["cancel"]["RANDOM"]["cancelled"]
+    assert full["passes"] == full["calls"] == 4 and not full["cancelled"]
+    assert cancelled["cancelled"] and cancelled["passes"] == cancelled["calls"] == 1
     assert cancelled["rays"] < full["rays"] / 2
-    image = layer(read_exr(Path(main_job["_out"]) / "cancelled.exr"), "Combined", "RGB")
+    image = layer(read_exr(Path(main_job["_out"]) / "cancelled_RANDOM.exr"), "Combined", "RGB")
     assert image.mean() > 0  # the finished pass is shown
+
+
+@pytest.mark.parametrize("mode", ["GRID", "ADAPTIVE"])
+def test_escape_stops_a_grid_or_adaptive_render(main_job, mode):
+    """One integrator call: its progress drives the bar, and Escape stops it after its current pass
+    (nothing is finished then, so nothing is shown)."""
+    full, cancelled = main_job["cancel"][mode]["full"], main_job["cancel"][mode]["cancelled"]
+    pixels = 48 * 36
+    assert not full["cancelled"] and full["calls"] == 1 and full["aa"] == mode.lower()
+    assert cancelled["cancelled"] and "error" not in cancelled
+    print(f"cancel {mode}: full {full['passes']} passes, {full['samples']} samples/px; cancelled after "
+          f"{cancelled['passes']} of {cancelled['passes_total']}, {cancelled['primary']} samples")
+    assert cancelled["primary"] < 0.6 * full["samples"] * pixels
+    if mode == "GRID":
+        assert full["passes"] == 4 and full["samples"] == 9
+        assert (cancelled["passes"], cancelled["passes_total"]) == (1, 4)
+
+
+def _aa_image(main_job, name):
+    return layer(read_exr(Path(main_job["_out"]) / f"aa_{name}.exr"), "Combined", "RGB")
+
+
+def test_every_antialiasing_mode_renders_the_same_picture(main_job):
+    grid = _aa_image(main_job, "GRID")
+    info = main_job["aa"]
+    expected = {"RANDOM": "sampler", "STRATIFIED": "sampler", "GRID": "grid", "JITTER": "jitter",
+                "ADAPTIVE": "adaptive", "NONE": "grid"}
+    for mode, aa in expected.items():
+        image = _aa_image(main_job, mode)
+        ratio, mre = float(image.mean() / grid.mean()), mean_relative_error(image, grid)
+        print(f"aa {mode}: mean {image.mean():.5f} (grid {grid.mean():.5f}, ratio {ratio:.4f}), mean relative "
+              f"error {mre:.4f}, {info[mode]['samples']} samples/px, {info[mode]['rays']} rays, "
+              f"{info[mode]['wall']:.3f} s")
+        assert info[mode]["aa"] == aa and not info[mode]["cancelled"]
+        assert abs(ratio - 1) < 0.02, mode
+        assert mre < (0.15 if mode == "NONE" else 0.05), mode
+    assert info["GRID"]["samples"] == info["STRATIFIED"]["samples"] == info["JITTER"]["samples"] == 16
+    assert info["NONE"]["samples"] == 1
+
+
+def test_adaptive_render_refines_edges_and_matches_grid(main_job):
+    grid, adaptive = _aa_image(main_job, "GRID"), _aa_image(main_job, "ADAPTIVE")
+    info = main_job["aa"]["ADAPTIVE"]
+    assert np.isfinite(adaptive).all() and adaptive.shape == (36, 48, 3)
+    assert abs(float(adaptive.mean() / grid.mean()) - 1) < 0.02
+    assert info["refined"][0] > 0  # the silhouettes and shadow edges differ: some cells subdivided
+    assert info["samples"] < main_job["aa"]["GRID"]["samples"]  # fewer samples than a 4x4 grid
+    fine = main_job["aa"]["ADAPTIVE_fine"]
+    assert len(fine["refined"]) == len(info["refined"]) + 1  # max level 3 instead of 2
+    assert sum(fine["refined"]) > sum(info["refined"])  # a lower threshold subdivides more
+    assert abs(float(_aa_image(main_job, "ADAPTIVE_fine").mean() / grid.mean()) - 1) < 0.02
+
+
+def test_jitter_split_into_calls_is_the_same_picture(main_job):
+    one, split = main_job["aa"]["JITTER"], main_job["aa"]["JITTER_split"]
+    assert one["calls"] == 1 and split["calls"] == split["passes"] == 4
+    assert split["samples"] == 16
+    a, b = _aa_image(main_job, "JITTER"), _aa_image(main_job, "JITTER_split")
+    assert abs(float(a.mean() / b.mean()) - 1) < 0.01
+    assert mean_relative_error(b, a) < 0.05
 
 
 def test_missing_backend_is_reported_with_what_to_install(no_backend_job):

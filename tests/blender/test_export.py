@@ -36,6 +36,24 @@ def test_exported_file_carries_the_render_settings(main_job):
     assert settings.GetAttribute("whitted:max_depth").Get() == 8
     assert settings.GetAttribute("whitted:spp").Get() == 4
     assert UsdGeom.GetStageUpAxis(stage) == "Z"
+    assert settings.GetAttribute("whitted:aa").Get() == "sampler"
+    assert settings.GetAttribute("whitted:aa_grid").Get() == 2
+
+
+def test_exported_adaptive_settings_render_the_engines_image(main_job):
+    """The antialiasing settings go on /Render/settings and come back through the USD reader."""
+    out = Path(main_job["_out"])
+    stage = Usd.Stage.Open(str(out / "adaptive.usda"))
+    settings = stage.GetPrimAtPath("/Render/settings")
+    assert settings.GetAttribute("whitted:aa").Get() == "adaptive"
+    assert np.allclose(settings.GetAttribute("whitted:aa_threshold").Get(), (0.1, 0.1, 0.1))
+    assert settings.GetAttribute("whitted:aa_max_level").Get() == 3
+    scene = usd.load_scene(str(out / "adaptive.usda"), resolution=SIZE)
+    aa = scene.integrator().aa
+    assert (aa.mode, aa.max_level) == ("adaptive", 3) and np.allclose(aa.threshold, 0.1)
+    image = np.array(mi.render(scene))[..., :3]
+    engine = layer(read_exr(out / "aa_ADAPTIVE_fine.exr"), "Combined", "RGB")
+    assert mean_relative_error(image, engine) < 0.01
 
 
 # Blender's exporter writes perspective cameras only (REFERENCES 5), so there is no orthographic case.

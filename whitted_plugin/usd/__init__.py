@@ -16,7 +16,9 @@ Project-specific attributes (the ``whitted:`` namespace):
   ``customLayerData = { dictionary whitted = { ... } }``): ``whitted:max_depth`` (int),
   ``whitted:shading`` ("physical" | "classic"), ``whitted:ambient`` (color3f),
   ``whitted:shadows`` ("opaque" | "transmissive"), ``whitted:area_samples`` (int),
-  ``whitted:hide_emitters`` (bool), ``whitted:spp`` (int, samples per pixel);
+  ``whitted:hide_emitters`` (bool), ``whitted:spp`` (int, samples per pixel), ``whitted:aa``
+  ("sampler" | "grid" | "jitter" | "adaptive"), ``whitted:aa_grid`` (int),
+  ``whitted:aa_threshold`` (color3f or float), ``whitted:aa_max_level`` (int);
 * Whitted's surface parameters on a ``Material`` prim or its ``UsdPreviewSurface`` shader:
   ``whitted:diffuse`` and ``whitted:specular`` (color3f, c_r and c_p), ``whitted:exponent``
   (float, p), ``whitted:reflectivity`` and ``whitted:transmittance`` (color3f or float, k_s and

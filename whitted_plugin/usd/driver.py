@@ -31,7 +31,7 @@ SKIPPED = ("Material", "Shader", "NodeGraph", "RenderSettings", "RenderProduct",
            "GeomSubset")
 INTEGRATOR_SETTINGS = {  # whitted:* attribute -> (integrator parameter, type)
     "max_depth": int, "shading": str, "ambient": "rgb", "shadows": str, "area_samples": int,
-    "hide_emitters": bool,
+    "hide_emitters": bool, "aa": str, "aa_grid": int, "aa_threshold": "rgb", "aa_max_level": int,
 }
 DEFAULT_SPP = 4
 
