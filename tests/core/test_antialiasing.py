@@ -135,8 +135,9 @@ def test_sampler_mode_passes_give_the_same_image_statistically():
     np.testing.assert_allclose(a.mean(axis=0), b.mean(axis=0), atol=0.02)  # column profiles of the edge
 
 
-def test_a_progress_callback_that_asks_to_stop_cancels_after_the_current_pass():
-    scene = edge_scene({"type": "whitted", "aa": "grid", "memory_budget": 0.2}, res=48)
+@pytest.mark.parametrize("aa", ["grid", "adaptive"])
+def test_a_progress_callback_that_asks_to_stop_cancels_after_the_current_pass(aa):
+    scene = edge_scene({"type": "whitted", "aa": aa, "memory_budget": 0.2}, res=48)
     calls = []
 
     def progress(fraction):
@@ -144,8 +145,7 @@ def test_a_progress_callback_that_asks_to_stop_cancels_after_the_current_pass():
         return fraction > 0.1
 
     with pytest.raises(whitted_plugin.RenderCancelled) as info:
-        mi.render(scene, integrator=scene.integrator()) if False else scene.integrator().render(
-            scene, progress=progress)
+        scene.integrator().render(scene, progress=progress)
     assert 1 <= info.value.done < info.value.total
     assert calls == sorted(calls)
 

@@ -125,6 +125,7 @@ def _render_adaptive(trace, put, block, counts, film, sensor, eye, seed, aa, can
     w, h = film.crop_size()
     budget_lanes = max(1024, int(aa.memory_budget_mb * 2**20 / BYTES_PER_LANE))
     first: list = []  # per-point [alpha, weight, AOVs...] of level 0 (corners, then centres)
+    level = [0]  # refinement levels traced so far
     stats.primary = stats.passes = 0
 
     def trace_points(pos: mi.Point2f, ids: mi.UInt32):
@@ -150,7 +151,10 @@ def _render_adaptive(trace, put, block, counts, film, sensor, eye, seed, aa, can
             dr.eval(L, rays_out)
             stats.passes += 1
         stats.primary += n
+        level[0] += 1
         cancel(min(0.95, stats.primary / (4.0 * w * h)))
+        if cancel.requested and level[0] <= aa.max_level:  # stop between refinement levels
+            raise RenderCancelled(level[0], aa.max_level + 1)
         return L, rays_out
 
     res = render_adaptive(trace_points, (w, h), tuple(film.crop_offset()), mi.ScalarColor3f(aa.threshold),
