@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import info, render, validate
+from . import bench, info, render, validate
 from .errors import UsageError
 
 
@@ -27,6 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_parser(sub)
     validate.add_parser(sub)
     info.add_parser(sub)
+    bench.add_parser(sub)
     return parser
 
 

@@ -1,0 +1,158 @@
+"""The bench's verdicts on the issue's targets, and the table it prints."""
+
+from __future__ import annotations
+
+from .adaptive import PRIMARY_TARGET
+from .memory import TARGET_GIB
+
+RAYS_TARGET = 0.60
+LATENCY_TARGET_S = 1.0
+EQUAL_TIME_TARGET = 20.0
+
+
+def _verdict(met: bool | None) -> str:
+    return "n/a" if met is None else ("met" if met else "NOT met")
+
+
+def targets(r: dict) -> list[dict]:
+    """Each target of the issue with the measured value and whether it is met (None: not judged)."""
+    out = []
+    t = r["throughput"]
+    ratio = t["ratio_to_ray_intersect"]
+    out.append({"target": "rays/s >= 60 % of ray_intersect (classic scene)", "value": ratio,
+                "shown": f"{100 * ratio:.0f} %", "met": ratio >= RAYS_TARGET})
+    d = r["scaling"]["max_depth"]
+    out.append({"target": "compile time at most linear in max_depth", "value": d["slope_compile_vs_depth"],
+                "shown": f"slope {d['slope_compile_vs_depth']:.2f}, x{d['compile_growth']:.2f} for "
+                         f"x{d['depth_growth']:.0f} depth", "met": d["at_most_linear"]})
+    lat = r["scaling"]["latency"]
+    w = lat["warm"]["first_render_s"]
+    out.append({"target": f"warm first-render latency {lat['resolution'][0]}x{lat['resolution'][1]} < 1 s",
+                "value": w, "shown": f"{w:.2f} s", "met": w < LATENCY_TARGET_S and lat["resolution"] == [512, 512]})
+    for row in r["adaptive"]["rows"][1:]:
+        out.append({"target": f"{row['config']}: <= 35 % primary rays of grid 4x4 at <= its error",
+                    "value": row["primary_vs_grid"],
+                    "shown": f"{100 * row['primary_vs_grid']:.0f} % rays, error x{row['rmse_vs_grid']:.2f}",
+                    "met": row["meets_target"]})
+    m = r["memory"]
+    out.append({"target": f"3840x2160 16 spp within {TARGET_GIB:.0f} GiB peak RSS", "value": m["peak_rss_gib"],
+                "shown": f"{m['peak_rss_gib']:.2f} GiB ({m['measured']})",
+                "met": (m["peak_rss_gib"] <= TARGET_GIB) if m["is_target_render"] else None})
+    for row in r["vs_path"]["whitted"]:
+        ratio = row["equal_time"]["error_ratio"]
+        out.append({"target": f"equal-time error >= 20x lower than path (whitted {row['config']})", "value": ratio,
+                    "shown": f"{ratio:.1f}x", "met": ratio >= EQUAL_TIME_TARGET})
+    return out
+
+
+def _m(rate: float) -> str:
+    return f"{rate / 1e6:.1f} M/s"
+
+
+def table(r: dict) -> str:
+    """The bench as a plain-text table: one line per figure, targets with their verdict."""
+    lines: list[tuple[str, str]] = []
+
+    def row(name: str, value: str) -> None:
+        lines.append((name, value))
+
+    def head(title: str) -> None:
+        lines.append(("", ""))
+        lines.append((f"== {title}", ""))
+
+    mc, v = r["machine"], r["versions"]
+    row("machine", f"{mc['cpu']}, {mc['cores']} cores, {mc['ram_gib']:.1f} GiB RAM")
+    row("variant / versions", f"{r['variant']}; mitsuba {v['mitsuba']}, drjit {v['drjit']}, python {v['python']}, "
+                              f"whitted_plugin {v['whitted_plugin']}, LLVM {v['llvm']}")
+    row("mode", f"{r['mode']} ({r['seconds']:.0f} s)")
+
+    head("1. limit: Embree through Mitsuba, camera rays (best run)")
+    for name, lim in r["limit"].items():
+        row(f"{name} ({lim['rays']:,} rays, {lim['resolution'][0]}x{lim['resolution'][1]} x {lim['spp']} spp)",
+            f"intersect {_m(lim['ray_intersect']['rays_per_s'])}, preliminary "
+            f"{_m(lim['ray_intersect_preliminary']['rays_per_s'])}, test {_m(lim['ray_test']['rays_per_s'])}"
+            + ("" if lim["sane"] else "  (SUSPICIOUS: test/intersect out of range)"))
+
+    t = r["throughput"]
+    head(f"2. whitted, classic scene {t['resolution'][0]}x{t['resolution'][1]}, {t['spp']} spp ({t['aa']})")
+    row("time (median / min)", f"{t['median_s']:.3f} s / {t['min_s']:.3f} s, {t['passes']} pass(es)")
+    row("rays cast (incl. shadow rays)", f"{t['rays']:,} ({t['rays_per_primary']:.2f} per primary ray)")
+    ratio = t["ratio_to_ray_intersect"]
+    row("rays/s (best run); ratio to ray_intersect",
+        f"{_m(t['rays_per_s'])}; {100 * ratio:.0f} % (target >= 60 %: {_verdict(ratio >= RAYS_TARGET)})")
+    row("kernels per render", f"{t['kernels']['launched']} launches, {t['kernels']['execution_ms']:.0f} ms executing")
+
+    p = r["vs_path"]
+    head(f"3. against Mitsuba path, Whitted-equivalent scene {p['resolution'][0]}^2 (reference: whitted grid 16x16)")
+    row("path error fit", f"rmse = {p['path']['error_fit_c']:.3g} / sqrt(spp) (measured slope "
+                          f"{p['path']['error_slope_measured']:.2f}); t = {p['path']['time_fit']['a_s']:.3f} s + "
+                          f"{1e3 * p['path']['time_fit']['b_s_per_spp']:.3f} ms x spp")
+    for w in p["whitted"]:
+        eq, se = w["equal_time"], w["same_error"]
+        row(f"whitted {w['config']}", f"{w['median_s']:.3f} s, rmse {w['rmse']:.2e}")
+        row("  path at equal time", f"{eq['path_spp']} spp, {eq['path_s']:.3f} s, rmse {eq['path_rmse']:.2e}: "
+                                    f"error ratio {eq['error_ratio']:.1f}x (target >= 20x: "
+                                    f"{_verdict(eq['error_ratio'] >= EQUAL_TIME_TARGET)})")
+        row("  path to whitted's error", f"{se['path_spp']:.0f} spp, {se['path_s']:.2f} s = {se['time_ratio']:.1f}x "
+                                         f"whitted's time" + (" (extrapolated)" if se["extrapolated"] else ""))
+
+    s = r["scaling"]
+    res = s["resolution"]
+    head(f"4. scaling (classic scene, {res['spp']} spp; first render's compile shown apart)")
+    for x in res["rows"]:
+        row(f"resolution {x['resolution']}^2",
+            f"{x['median_s']:.3f} s warm ({x['ns_per_sample']:.0f} ns/sample), "
+            f"first {x['first_s']:.3f} s incl. {x['first_compile_ms']:.0f} ms compile")
+    row("  time vs pixels (log-log slope)", f"{res['slope_time_vs_pixels']:.2f}")
+    tri = s["triangles"]
+    for x in tri["rows"]:
+        row(f"triangles {x['triangles']:,} ({tri['resolution'][0]}^2, {tri['spp']} spp)",
+            f"{x['median_s']:.3f} s warm, {_m(x['rays_per_s'])} (intersect limit {_m(x['ray_intersect_rays_per_s'])}),"
+            f" load+BVH {x['load_and_bvh_s']:.2f} s")
+    row("  time vs triangles (log-log slope)", f"{tri['slope_time_vs_triangles']:.3f}: "
+                                                f"{'sub-linear' if tri['sub_linear'] else 'NOT sub-linear'}")
+    row("  note", tri["note"])
+    dep = s["max_depth"]
+    for x in dep["rows"]:
+        row(f"max_depth {x['max_depth']} ({dep['resolution'][0]}^2, cold cache)",
+            f"compile {x['compile_ms']:.0f} ms ({x['kernels_compiled']} kernels), first {x['cold_first_s']:.2f} s, "
+            f"warm {x['warm_s']:.3f} s")
+    row("  compile vs max_depth (log-log slope)", f"{dep['slope_compile_vs_depth']:.2f} (target at most linear: "
+                                                   f"{_verdict(dep['at_most_linear'])})")
+    lat = s["latency"]
+    row(f"first-render latency {lat['resolution'][0]}^2 {lat['spp']} spp, cold cache",
+        f"{lat['cold']['first_render_s']:.2f} s ({lat['cold']['kernels_compiled']} kernels compiled)")
+    runs = ", ".join(f"{x['first_render_s']:.2f} s/{x['kernels_compiled']}" for x in lat["warm_runs"])
+    warm_s = lat["warm"]["first_render_s"]
+    row("first-render latency, warm cache (median process)",
+        f"{warm_s:.2f} s (target < 1 s: {_verdict(warm_s < LATENCY_TARGET_S)}); "
+        f"processes (s/kernels compiled): {runs}")
+    row("  a second seed in the warm process", f"{lat['new_seed']['seconds']:.2f} s, "
+                                               f"{lat['new_seed']['kernels_compiled']} kernels recompiled")
+    nr = lat["new_resolution"]
+    row(f"  warm cache, unseen resolution {nr['resolution'][0]}^2", f"{nr['first_render_s']:.2f} s, "
+                                                                   f"{nr['kernels_compiled']} kernels recompiled")
+
+    a = r["adaptive"]
+    head(f"5. adaptive against grid 4x4, classic scene {a['resolution'][0]}^2 (reference: grid 16x16)")
+    for x in a["rows"]:
+        extra = "" if x["config"] == "grid 4x4" else (
+            f"; {100 * x['primary_vs_grid']:.0f} % of grid's primary rays, error x{x['rmse_vs_grid']:.2f} "
+            f"(target <= {100 * PRIMARY_TARGET:.0f} % at <= error: {_verdict(x['meets_target'])})")
+        row(x["config"], f"{x['primary']:,} primary ({x['primary_per_pixel']:.2f}/px), rmse {x['rmse']:.2e}, "
+                         f"{x['median_s']:.3f} s" + extra)
+
+    m = r["memory"]
+    head("6. peak memory (fresh process, default budget)")
+    row(m["measured"], f"peak RSS {m['peak_rss_mib']:.0f} MiB = {m['peak_rss_gib']:.2f} GiB, {m['passes']} passes, "
+                       f"{m['seconds']:.1f} s; RSS after pass 1 {m['rss_after_first_pass_mib']:.0f} MiB")
+    row("  target 3840x2160 16 spp <= 3 GiB", _verdict((m["peak_rss_gib"] <= TARGET_GIB)
+                                                       if m["is_target_render"] else None)
+        + ("" if m["is_target_render"] else " (quick mode measures a smaller render)"))
+
+    head("targets")
+    for tg in r["targets"]:
+        row(tg["target"], f"{tg['shown']}: {_verdict(tg['met'])}")
+
+    width = min(70, max(len(n) for n, _ in lines))
+    return "\n".join(f"{n:<{width}}  {v}".rstrip() if not n.startswith("==") else n for n, v in lines).strip("\n")

@@ -1,0 +1,109 @@
+"""Runs every item of the benchmark with the sizes of the quick or the full mode."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import mitsuba as mi
+
+from . import adaptive, limit, memory, scaling, throughput, vs_path
+from .common import classic_scene, machine, versions
+from .report import table, targets
+
+
+@dataclass(frozen=True)
+class Config:
+    """Sizes and repeats of one bench mode."""
+
+    mode: str
+    repeats: int  # timed runs per figure (medians are reported)
+    limit_repeats: int
+    throughput_res: int  # item 2 (the issue's 1024)
+    throughput_spp: int
+    path_res: int  # item 3
+    path_spps: list[int] = field(default_factory=list)
+    resolutions: list[int] = field(default_factory=list)  # item 4
+    resolution_spp: int = 4
+    triangles: list[int] = field(default_factory=list)
+    triangle_res: int = 512
+    triangle_spp: int = 4
+    depths: list[int] = field(default_factory=list)
+    depth_res: int = 512
+    depth_spp: int = 4
+    latency_res: int = 512  # the target's 512x512
+    latency_spp: int = 4
+    adaptive_res: int = 512  # item 5
+    memory: tuple[int, int, int] = memory.FULL  # item 6: width, height, spp
+
+
+FULL = Config("full", repeats=5, limit_repeats=7, throughput_res=1024, throughput_spp=4,
+              path_res=256, path_spps=[1, 4, 16, 64, 256, 1024],
+              resolutions=[256, 512, 1024, 2048], resolution_spp=4,
+              triangles=[1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000], triangle_res=512, triangle_spp=4,
+              depths=[2, 4, 6, 8, 12, 16], depth_res=512, depth_spp=4, adaptive_res=512, memory=memory.FULL)
+QUICK = Config("quick", repeats=2, limit_repeats=2, throughput_res=512, throughput_spp=4,
+               path_res=128, path_spps=[1, 4, 16, 64, 256],
+               resolutions=[256, 512, 1024, 2048], resolution_spp=1,
+               triangles=[1_000, 10_000, 100_000, 1_000_000], triangle_res=256, triangle_spp=1,
+               depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4))
+
+
+def _step(log, name: str, fn, *args):
+    log(f"bench: {name} ...")
+    t0 = time.perf_counter()
+    out = fn(*args)
+    log(f"bench: {name} done in {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def run(config: Config, log=lambda msg: print(msg, file=sys.stderr, flush=True)) -> dict:
+    """Every item; returns the results dictionary (what the JSON file holds)."""
+    t0 = time.perf_counter()
+    c = config
+    r: dict = {"mode": c.mode, "config": asdict(c), "variant": mi.variant(), "machine": machine(),
+               "versions": versions(),
+               "notes": ["times are medians of warm runs (kernels compiled) unless named first or cold; rays/s of "
+                         "items 1 and 2 (and their ratio) use the best run of each, the medians are beside them",
+                         "warm runs reuse seed 0: in aa='sampler' mode each new seed recompiles a few kernels "
+                         "(scaling.latency.new_seed)"]}
+
+    def limits():
+        classic = classic_scene((c.throughput_res, c.throughput_res))
+        out = {"classic": limit.measure(classic, c.throughput_spp, c.limit_repeats)}
+        base, _, with_integrator = vs_path.scenes(c.throughput_res)
+        equivalent = mi.load_dict(with_integrator(base, {"type": "whitted"}))
+        out["whitted_equivalent"] = limit.measure(equivalent, c.throughput_spp, c.limit_repeats)
+        return out
+
+    r["limit"] = _step(log, "1 limit", limits)
+    r["throughput"] = _step(log, "2 whitted throughput", throughput.measure, c.throughput_res, c.throughput_spp,
+                            c.repeats, r["limit"]["classic"])
+    r["vs_path"] = _step(log, "3 against path", vs_path.measure, c.path_res, c.path_spps, c.repeats)
+    r["scaling"] = {
+        "resolution": _step(log, "4 scaling: resolution", scaling.resolution, c.resolutions, c.resolution_spp,
+                            c.repeats),
+        "triangles": _step(log, "4 scaling: triangles", scaling.triangles, c.triangles, c.triangle_res,
+                           c.triangle_spp, c.repeats, c.limit_repeats),
+        "max_depth": _step(log, "4 scaling: max_depth", scaling.max_depth, c.depths, c.depth_res, c.depth_spp),
+        "latency": _step(log, "4 first-render latency", scaling.latency, c.latency_res, c.latency_spp),
+    }
+    r["adaptive"] = _step(log, "5 adaptive vs grid", adaptive.measure, c.adaptive_res, c.repeats)
+    r["memory"] = _step(log, "6 peak memory", memory.measure, *c.memory)
+    r["seconds"] = time.perf_counter() - t0
+    r["targets"] = targets(r)
+    return r
+
+
+def write_plots(results: dict, folder: Path) -> list[Path]:
+    """``scaling.png`` (item 4) and ``adaptive.png`` (item 5) in ``folder``."""
+    from . import plots
+
+    folder.mkdir(parents=True, exist_ok=True)
+    return [plots.scaling(results["scaling"], folder / "scaling.png"),
+            plots.adaptive(results["adaptive"], folder / "adaptive.png")]
+
+
+__all__ = ["FULL", "QUICK", "Config", "run", "table", "write_plots"]
