@@ -160,13 +160,16 @@ def define() -> type:
 
         def _lobe_probs(self, ctx, si, active):
             w_d, w_g = self._smooth_probs(ctx, si, active)
-            R, T, eta_rel = self._delta_weights(si, active)
             w_r = mi.Float(0.0)
             w_t = mi.Float(0.0)
-            if self._enabled(ctx, "mirror", mi.BSDFFlags.DeltaReflection):
-                w_r = mi.luminance(R)
-            if self._enabled(ctx, "refraction", mi.BSDFFlags.DeltaTransmission):
-                w_t = mi.luminance(T)
+            R = T = mi.Color3f(0.0)
+            eta_rel = mi.Float(1.0)
+            mirror = self._enabled(ctx, "mirror", mi.BSDFFlags.DeltaReflection)
+            refraction = self._enabled(ctx, "refraction", mi.BSDFFlags.DeltaTransmission)
+            if mirror or refraction:  # (only then: Fresnel and the k textures cost time)
+                R, T, eta_rel = self._delta_weights(si, active)
+                w_r = mi.luminance(R) if mirror else w_r
+                w_t = mi.luminance(T) if refraction else w_t
             total = w_d + w_g + w_r + w_t
             inv = dr.select(total > 0, dr.rcp(total), 0.0)
             return (w_d, w_g), (w_r * inv, w_t * inv, (w_d + w_g) * inv), (R, T, eta_rel)
@@ -182,25 +185,30 @@ def define() -> type:
             pick_t = active & ~pick_r & (sample1 < p_r + p_t)
             pick_s = active & ~pick_r & ~pick_t & (p_s > 0)
 
-            # Smooth part: pick diffuse or highlight with the rescaled sample1, then a direction.
-            u = dr.clip((sample1 - p_r - p_t) / dr.maximum(p_s, 1e-20), 0.0, 1.0)
-            q_d = w_d / dr.maximum(w_d + w_g, 1e-20)
-            pick_d = u < q_d
-            wo_d = mi.warp.square_to_cosine_hemisphere(sample2)
-            cos_h = dr.power(sample2.x, 1.0 / (self.exponent + 1.0))
-            sin_h = dr.safe_sqrt(1.0 - cos_h * cos_h)
-            s, c = dr.sincos(dr.two_pi * sample2.y)
-            h = mi.Vector3f(sin_h * c, sin_h * s, cos_h)
-            wo_g = 2.0 * dr.dot(si.wi, h) * h - si.wi
-            wo_s = dr.select(pick_d, wo_d, wo_g)
-            pdf_s = p_s * self._smooth_pdf(si, wo_s, w_d, w_g)
-            val_s = self._smooth(ctx, si, wo_s, pick_s)
+            pick_d = mi.Bool(False)
+            wo_s, pdf_s, val_s = mi.Vector3f(0.0), mi.Float(0.0), mi.Color3f(0.0)
+            if self._enabled(ctx, "diffuse", mi.BSDFFlags.DiffuseReflection) or self._enabled(
+                    ctx, "glossy", mi.BSDFFlags.GlossyReflection):
+                # Smooth part: pick diffuse or highlight with the rescaled sample1, then a direction.
+                u = dr.clip((sample1 - p_r - p_t) / dr.maximum(p_s, 1e-20), 0.0, 1.0)
+                q_d = w_d / dr.maximum(w_d + w_g, 1e-20)
+                pick_d = u < q_d
+                wo_d = mi.warp.square_to_cosine_hemisphere(sample2)
+                cos_h = dr.power(sample2.x, 1.0 / (self.exponent + 1.0))
+                sin_h = dr.safe_sqrt(1.0 - cos_h * cos_h)
+                s, c = dr.sincos(dr.two_pi * sample2.y)
+                h = mi.Vector3f(sin_h * c, sin_h * s, cos_h)
+                wo_g = 2.0 * dr.dot(si.wi, h) * h - si.wi
+                wo_s = dr.select(pick_d, wo_d, wo_g)
+                pdf_s = p_s * self._smooth_pdf(si, wo_s, w_d, w_g)
+                val_s = self._smooth(ctx, si, wo_s, pick_s)
             pick_s &= pdf_s > 0
 
             # Delta lobes: mirror and Snell refraction (local frame, normal on the incident side).
             wo_r = mi.Vector3f(-si.wi.x, -si.wi.y, si.wi.z)
-            n = mi.Vector3f(0.0, 0.0, dr.sign(cos_i))
-            wo_t, _ = optics.refract(-si.wi, n, eta_rel)
+            wo_t = mi.Vector3f(0.0)
+            if self._enabled(ctx, "refraction", mi.BSDFFlags.DeltaTransmission):
+                wo_t, _ = optics.refract(-si.wi, mi.Vector3f(0.0, 0.0, dr.sign(cos_i)), eta_rel)
             factor = dr.square(eta_rel) if ctx.mode == mi.TransportMode.Radiance else 1.0
 
             bs.wo = dr.select(pick_r, wo_r, dr.select(pick_t, wo_t, wo_s))

@@ -47,26 +47,30 @@ def band_samples(film: mi.Film, band: Band, spp: int, aa: str, n: int, sampler: 
                  seed) -> Samples:
     """The samples of every pixel in ``band``: ``spp`` from the sampler, or ``n x n`` (times ``spp``
     for jitter) on a grid."""
-    w, h = film.crop_size()
-    b = border(film, aa)
-    width = w + 2 * b
+    w_s, h_s = film.crop_size()
+    b_s = border(film, aa)
     rows = band.y1 - band.y0
-    lane = dr.arange(mi.UInt32, width * rows * spp)
-    local = lane // dr.opaque(mi.UInt32, spp)
-    k = lane - local * spp
-    y = mi.Int32(local // width) + band.y0 - b
-    x = mi.Int32(local % width) - b
+    lane = dr.arange(mi.UInt32, (w_s + 2 * b_s) * rows * spp)
+    # Sizes and offsets as opaque values: a new resolution or band must not compile new kernels.
+    w, h, b, width = (dr.opaque(mi.Int32, v) for v in (w_s, h_s, b_s, w_s + 2 * b_s))
+    spp_o = dr.opaque(mi.UInt32, spp)
+    local = lane // spp_o
+    k = lane - local * spp_o
+    y = mi.Int32(local) // width + dr.opaque(mi.Int32, band.y0) - b
+    x = mi.Int32(local) % width - b
     inside = (x >= 0) & (y >= 0) & (x < w) & (y < h)
     pixel = mi.UInt32(dr.clip(y, 0, h - 1) * w + dr.clip(x, 0, w - 1))
-    index = pixel * spp + k
-    base = mi.Point2f(mi.Float(x), mi.Float(y)) + mi.Point2f(film.crop_offset())
+    index = pixel * spp_o + k
+    ox, oy = film.crop_offset()
+    base = mi.Point2f(mi.Float(x + dr.opaque(mi.Int32, ox)), mi.Float(y + dr.opaque(mi.Int32, oy)))
     if aa == "sampler":
         offset = sampler.next_2d()
     else:
-        cell = k % (n * n)
-        offset = mi.Point2f(mi.Float(cell % n), mi.Float(cell // n))
+        n_o = dr.opaque(mi.UInt32, n)
+        cell = k % (n_o * n_o)
+        offset = mi.Point2f(mi.Float(cell % n_o), mi.Float(cell // n_o))
         offset += 0.5 if aa == "grid" else hash_2d(index, seed, dr.opaque(mi.UInt32, 0xFFFF), mi.UInt32(0))
-        offset /= n
+        offset /= mi.Float(n_o)
     return Samples(base + offset, pixel, inside, index)
 
 

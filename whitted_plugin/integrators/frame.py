@@ -94,13 +94,19 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
             L = result.L * weight
             if box:
                 # One value per pixel (its samples are consecutive lanes): no atomics, a fixed sum order.
-                pixel = dr.arange(mi.UInt32, w * (band.y1 - band.y0)) + band.y0 * w
-                pos = mi.Point2f(mi.Float(pixel % w), mi.Float(pixel // w)) + mi.Point2f(film.crop_offset())
+                w_o = dr.opaque(mi.UInt32, w)
+                pixel = dr.arange(mi.UInt32, w * (band.y1 - band.y0)) + dr.opaque(mi.UInt32, band.y0 * w)
+                pos = mi.Point2f(mi.Float(pixel % w_o), mi.Float(pixel // w_o)) + mi.Point2f(film.crop_offset())
                 block.put(pos, [dr.block_sum(v, spp_px) / spp_px for v in put(L, result.valid, result)])
             else:
                 block.put(samples.pos, put(L, result.valid, result))
             dr.scatter_add(counts, result.rays, samples.pixel, samples.inside)
             dr.eval(block.tensor(), counts)
+            del samples, rays, weight, result, L, sampler
+            if len(bands) > 1:
+                # The tree's arrays differ in size from pass to pass; Dr.Jit's allocator would keep
+                # every size it has seen. Returning them keeps the peak at one pass's worth.
+                dr.flush_malloc_cache()
             stats.samples += lanes
             cancel((i + 1) / len(bands))
             if cancel.requested and i + 1 < len(bands):
@@ -117,6 +123,8 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
 
 
 def _depth_from_eye(result, rays, eye) -> None:
+    if result.depth is None:
+        return
     near = dr.dot(rays.o - eye, rays.d)
     result.depth = dr.select(result.depth > 0, result.depth + near, 0.0)
 

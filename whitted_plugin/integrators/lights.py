@@ -20,31 +20,41 @@ SHADOWS = ("opaque", "transmissive")
 SHADINGS = ("physical", "classic")
 
 
+# Up to this many lights, each light's code is inlined with direct calls; more go through one loop
+# over the table with virtual calls, so that the kernel does not grow with the number of lights.
+INLINE_LIGHTS = 8
+
+
 @dataclass
 class LightTable:
-    """Shadow-sample table: for entry k, the emitter, its stratum and the side of its strata grid."""
+    """Shadow-sample table: for entry k, the emitter, its stratum and the side of its strata grid.
+
+    ``groups`` lists, per light, (emitter, first entry, side of its strata grid).
+    """
 
     emitter: mi.UInt32
     stratum: mi.UInt32
     side: mi.UInt32
     count: int
+    groups: list
 
 
 def build_light_table(scene: mi.Scene, area_samples: int, include_environment: bool) -> LightTable:
     """Flatten the scene's emitters into shadow-sample entries."""
     side = max(1, math.ceil(math.sqrt(area_samples)))
-    emitters, strata, sides = [], [], []
+    emitters, strata, sides, groups = [], [], [], []
     for i, emitter in enumerate(scene.emitters()):
         infinite = mi.has_flag(emitter.flags(), mi.EmitterFlags.Infinite)
         delta = mi.has_flag(emitter.flags(), mi.EmitterFlags.Delta)
         if infinite and not delta and not include_environment:
             continue
         n = 1 if delta else side
+        groups.append((emitter, len(emitters), n))
         for j in range(n * n):
             emitters.append(i)
             strata.append(j)
             sides.append(n)
-    return LightTable(mi.UInt32(emitters), mi.UInt32(strata), mi.UInt32(sides), len(emitters))
+    return LightTable(mi.UInt32(emitters), mi.UInt32(strata), mi.UInt32(sides), len(emitters), groups)
 
 
 class Lighting:
@@ -69,16 +79,8 @@ class Lighting:
             c_p = bsdf.eval_attribute_3("specular_reflectance", si, active)
             p = bsdf.eval_attribute_1("exponent", si, active)
             seed_model = active & bsdf.has_attribute("exponent", active)
-        emitters = scene.emitters_dr()
-        k = mi.UInt32(0)
-
-        def cond(k, L, rays):
-            return k < table.count
-
-        def body(k, L, rays):
-            emitter = dr.gather(mi.EmitterPtr, emitters, dr.gather(mi.UInt32, table.emitter, k, active), active)
-            j = dr.gather(mi.UInt32, table.stratum, k, active)
-            side = dr.maximum(dr.gather(mi.UInt32, table.side, k, active), 1)  # masked lanes read 0
+        def light(emitter, k, j, side, L, rays):
+            """One shadow sample: stratum j of a side x side grid on ``emitter``, table entry k."""
             u = hash_2d(slot, seed, depth, k)
             inv = dr.rcp(mi.Float(side))
             sample = mi.Point2f((mi.Float(j % side) + u.x) * inv, (mi.Float(j // side) + u.y) * inv)
@@ -95,12 +97,31 @@ class Lighting:
             value = f * c_l
             lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
             shadow, n = self.visibility(scene, si, ds, lit)
-            L += dr.select(lit, value * shadow, 0.0)
-            rays += n
-            return k + 1, L, rays
+            return L + dr.select(lit, value * shadow, 0.0), rays + n
 
-        _, L, rays = dr.while_loop((k, L, rays), cond, body, labels=("k", "L", "rays"),
-                                   label="whitted_lights")
+        if len(table.groups) <= INLINE_LIGHTS:
+            # Few lights: each one's code inline, called directly (no virtual call).
+            for emitter, first, side in table.groups:
+                if side == 1:
+                    L, rays = light(emitter, mi.UInt32(first), mi.UInt32(0), mi.UInt32(1), L, rays)
+                    continue
+                j = mi.UInt32(0)
+                j, L, rays = dr.while_loop(
+                    (j, L, rays), lambda j, L, rays, n=side * side: j < n,
+                    lambda j, L, rays, e=emitter, f=first, s=side: (j + 1, *light(e, j + f, j, mi.UInt32(s), L, rays)),
+                    labels=("j", "L", "rays"), label="whitted_area_light")
+            return L, rays
+
+        emitters = scene.emitters_dr()
+
+        def body(k, L, rays):
+            emitter = dr.gather(mi.EmitterPtr, emitters, dr.gather(mi.UInt32, table.emitter, k, active), active)
+            j = dr.gather(mi.UInt32, table.stratum, k, active)
+            side = dr.maximum(dr.gather(mi.UInt32, table.side, k, active), 1)  # masked lanes read 0
+            return k + 1, *light(emitter, k, j, side, L, rays)
+
+        _, L, rays = dr.while_loop((mi.UInt32(0), L, rays), lambda k, L, rays: k < table.count, body,
+                                   labels=("k", "L", "rays"), label="whitted_lights")
         return L, rays
 
     def visibility(self, scene, si, ds, active):

@@ -69,21 +69,42 @@ def _next_level(parts, Queue):
         links.append((offset + dr.prefix_sum(mi.UInt32(live)), live))
         pieces.append((idx, child, offset, n))
         offset += n
-    if offset == 0:
+    pieces = [p for p in pieces if p[3]]
+    if not pieces:
         return None, links
-    queue = dr.zeros(Queue, offset)
-    for idx, child, start, n in pieces:
-        if n:
+    if len(pieces) == 1:
+        idx, child, _, _ = pieces[0]
+        queue = dr.gather(Queue, child, idx)
+    else:
+        queue = dr.empty(Queue, offset)  # every element is written below
+        for idx, child, start, n in pieces:
             dr.scatter(queue, dr.gather(Queue, child, idx), dr.arange(mi.UInt32, n) + start)
-    dr.eval(queue)  # the scatters leave it dirty: evaluate before the next kernel reads it
+    dr.eval(queue)  # evaluate before the next kernel reads it (scatters leave it dirty)
     return queue, links
+
+
+def scene_lobes(scene: mi.Scene) -> set:
+    """Which ray-spawning lobes (delta reflection, delta transmission, null) the scene's surfaces have.
+
+    Children of a kind no surface can produce are not built at all. Instances hide their shapes'
+    BSDFs, so a scene with instances is assumed to have every kind.
+    """
+    kinds = {mi.BSDFFlags.DeltaReflection, mi.BSDFFlags.DeltaTransmission, mi.BSDFFlags.Null}
+    found = set()
+    for shape in scene.shapes():
+        bsdf = shape.bsdf()
+        if bsdf is None or shape.class_name() == "Instance":
+            return kinds
+        found |= {k for k in kinds if mi.has_flag(bsdf.flags(), k)}
+    return found
 
 
 class Wavefront:
     """Traces the Whitted ray tree of a batch of primary rays."""
 
-    def __init__(self, max_depth: int, lighting: Lighting, ambient, hide_emitters: bool):
+    def __init__(self, max_depth: int, lighting: Lighting, ambient, hide_emitters: bool, aovs=()):
         self.max_depth = max_depth
+        self.aovs = set(aovs)
         self.lighting = lighting
         self.ambient = mi.Color3f(ambient)
         self.has_ambient = any(float(c) > 0 for c in ambient)
@@ -102,6 +123,7 @@ class Wavefront:
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         levels: list[_Level] = []
         first_hit = None
+        lobes = scene_lobes(scene)
         for depth in range(self.max_depth):
             first = depth == 0
             ray_d = mi.Ray3f(queue.o, queue.d, dr.inf, ray.time if first else 0.0, ray.wavelengths)
@@ -122,11 +144,13 @@ class Wavefront:
             contrib *= queue.beta
             cast = shadow_rays + 1
 
-            if first:
-                first_hit = (hit | (scene.environment() is not None), dr.select(hit, si.t, 0.0),
-                             dr.select(hit, si.sh_frame.n, 0.0), bsdf.eval_diffuse_reflectance(si, hit))
+            if first:  # alpha, and only the first-hit AOVs that were asked for
+                first_hit = (hit | (scene.environment() is not None),
+                             dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
+                             dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
+                             bsdf.eval_diffuse_reflectance(si, hit) if "albedo" in self.aovs else None)
             last = depth + 1 == self.max_depth
-            parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue)
+            parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes)
             dr.eval(contrib, cast, parts, first_hit if first else None)
             queue, links = (None, []) if last else _next_level(parts, Queue)
             levels.append(_Level(contrib, cast, links))
@@ -148,10 +172,12 @@ class Wavefront:
         valid, t, normal, albedo = first_hit
         return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays)
 
-    def _children(self, si, bsdf, ray, queue, hit, Queue):
+    def _children(self, si, bsdf, ray, queue, hit, Queue, lobes):
         """The mirror, refracted and pass-through rays of each hit, with their live masks."""
         children = []
         for flag in (mi.BSDFFlags.DeltaReflection, mi.BSDFFlags.DeltaTransmission):
+            if flag not in lobes:
+                continue
             ctx = mi.BSDFContext(mi.TransportMode.Radiance, +flag)
             active = hit & mi.has_flag(bsdf.flags(), flag)
             bs, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), active)
@@ -159,6 +185,8 @@ class Wavefront:
             live = active & (bs.pdf > 0) & (dr.max(beta) > 0)
             wo = si.to_world(bs.wo)
             children.append((live, Queue(si.spawn_ray(wo).o, wo, beta, queue.slot)))
+        if mi.BSDFFlags.Null not in lobes:
+            return children
         # Null (cut-out) surfaces: the ray goes on unchanged, weighted by the null transmission.
         active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)

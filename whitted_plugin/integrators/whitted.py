@@ -134,7 +134,7 @@ def define() -> type:
             if self.aa.grid < 1 or self.aa.max_level < 0 or self.aa.memory_budget_mb <= 0:
                 raise ValueError("whitted: 'aa_grid' must be >= 1, 'aa_max_level' >= 0 and 'memory_budget' > 0")
             lighting = Lighting(self.shading, self.shadows, max_segments=max(2 * self.max_depth, 8))
-            self.wavefront = Wavefront(self.max_depth, lighting, self.ambient, self.hide_emitters)
+            self.wavefront = Wavefront(self.max_depth, lighting, self.ambient, self.hide_emitters, self.aovs)
             self._tables = {}
             self.stats = FrameStats()  # what the last render() cost
 
