@@ -38,7 +38,7 @@ class WhittedRenderSettings(bpy.types.PropertyGroup):
     aa_threshold: FloatVectorProperty(name="Threshold", size=3, min=0.0, max=1.0, default=(0.25, 0.2, 0.4),
                                       description="Adaptive: per-channel (red, green, blue) contrast "
                                       "(max - min) / (max + min) above which a cell is subdivided")
-    aa_max_level: IntProperty(name="Max Level", default=2, min=0, max=6,
+    aa_max_level: IntProperty(name="Max Level", default=3, min=0, max=6,
                               description="Adaptive: deepest subdivision, up to 2^level x 2^level samples "
                               "in a pixel")
     max_depth: IntProperty(name="Max Depth", description="Longest chain of rays, the eye ray included",

@@ -34,7 +34,7 @@ class AASettings:
     mode: str = "sampler"
     grid: int = 3
     threshold: tuple = (0.25, 0.2, 0.4)
-    max_level: int = 2
+    max_level: int = 3
     memory_budget_mb: float = 1024.0
 
 

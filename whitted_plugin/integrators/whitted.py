@@ -89,7 +89,8 @@ def define() -> type:
          * - aa_max_level
            - |int|
            - Deepest subdivision of adaptive sampling: a pixel gets at most
-             :math:`2^{level} \times 2^{level}` centre samples. (Default: 2)
+             :math:`2^{level} \times 2^{level}` centre samples. (Default: 3: the bench found level 3
+             beats grid 4 x 4 on the classic scene with a third of its primary rays, level 2 not quite)
          * - memory_budget
            - |float|
            - Megabytes the wavefront may use: larger renders are split into passes of whole rows.
@@ -129,7 +130,7 @@ def define() -> type:
             threshold = props.get("aa_threshold", [0.25, 0.2, 0.4])
             threshold = [float(threshold)] * 3 if isinstance(threshold, (int, float)) else [float(c) for c in threshold]
             self.aa = AASettings(mode=_choice(props, "aa", "sampler", AA_MODES), grid=int(props.get("aa_grid", 3)),
-                                 threshold=tuple(threshold), max_level=int(props.get("aa_max_level", 2)),
+                                 threshold=tuple(threshold), max_level=int(props.get("aa_max_level", 3)),
                                  memory_budget_mb=float(props.get("memory_budget", 1024.0)))
             if self.aa.grid < 1 or self.aa.max_level < 0 or self.aa.memory_budget_mb <= 0:
                 raise ValueError("whitted: 'aa_grid' must be >= 1, 'aa_max_level' >= 0 and 'memory_budget' > 0")
