@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -80,6 +81,7 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
         b = border(film, aa.mode)
         bands = plan_bands(h + 2 * b, w + 2 * b, spp_px, aa.memory_budget_mb, seed)
         stats.passes, stats.samples, stats.primary = len(bands), 0, 0
+        start_mb = _resident_mb()
         for i, band in enumerate(bands):
             lanes = (w + 2 * b) * (band.y1 - band.y0) * spp_px
             sampler = prepare_sampler(sensor, band.seed, spp_px, lanes) if aa.mode == "sampler" else None
@@ -103,9 +105,10 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
             dr.scatter_add(counts, result.rays, samples.pixel, samples.inside)
             dr.eval(block.tensor(), counts)
             del samples, rays, weight, result, L, sampler
-            if len(bands) > 1:
-                # The tree's arrays differ in size from pass to pass; Dr.Jit's allocator would keep
-                # every size it has seen. Returning them keeps the peak at one pass's worth.
+            if len(bands) > 1 and _resident_mb() > start_mb + 1.5 * aa.memory_budget_mb:
+                # The tree's arrays differ in size from pass to pass and Dr.Jit's allocator keeps
+                # every size it has seen: give them back once they exceed the budget (not after every
+                # pass: fresh pages cost a third of a pass's time).
                 dr.flush_malloc_cache()
             stats.samples += lanes
             cancel((i + 1) / len(bands))
@@ -120,6 +123,15 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
     if "rays.count" in aov_names:
         image = _with_channel(image, mi.Float(counts), aov_names.index("rays.count") - len(aov_names))
     return image
+
+
+def _resident_mb() -> float:
+    """This process's resident memory in MiB (Linux), or infinity where it cannot be read."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return float("inf")
 
 
 def _depth_from_eye(result, rays, eye) -> None:
