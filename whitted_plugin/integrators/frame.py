@@ -105,7 +105,7 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
             dr.scatter_add(counts, result.rays, samples.pixel, samples.inside)
             dr.eval(block.tensor(), counts)
             del samples, rays, weight, result, L, sampler
-            if len(bands) > 1 and _resident_mb() > start_mb + 1.5 * aa.memory_budget_mb:
+            if len(bands) > 1 and _resident_mb() > start_mb + aa.memory_budget_mb:
                 # The tree's arrays differ in size from pass to pass and Dr.Jit's allocator keeps
                 # every size it has seen: give them back once they exceed the budget (not after every
                 # pass: fresh pages cost a third of a pass's time).
