@@ -114,7 +114,7 @@ def test_memory(quick):
     _, j, _ = quick
     m = j["memory"]
     assert m["measured"] == "1920x1080 at 4 spp" and m["is_target_render"] is False
-    assert m["peak_rss_mib"] > m["rss_before_render_mib"] > 0 and m["passes"] >= 1
+    assert m["peak_rss_mib"] >= m["rss_before_render_mib"] > 0 and m["passes"] >= 1  # a high-water mark
 
 
 def test_targets_are_judged(quick):

@@ -1,6 +1,6 @@
 """Item 6: peak resident memory of a large render of the classic scene, default memory budget.
 
-The render runs in a fresh process (:mod:`.worker`), whose own ``ru_maxrss`` is its peak resident
+The render runs in a fresh process (:mod:`.worker`), whose own ``VmHWM`` (/proc/self/status) is its peak resident
 set: the import, the scene and the render together. The resident set after each pass is kept too,
 which shows whether memory stays flat from pass to pass.
 """

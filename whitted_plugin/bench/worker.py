@@ -3,7 +3,7 @@
 * ``first-render``: import, load the classic scene, then time one render per ``--seeds`` entry,
   with the kernel history of each (the caller points ``DRJIT_CACHE_DIR`` at an empty folder for a cold start);
 * ``memory``: one render of the classic scene; the process's own peak resident set
-  (``ru_maxrss``) and the resident set after each pass.
+  (``VmHWM``) and the resident set after each pass.
 
 The result is one JSON object on the last line of stdout. :func:`run_worker` starts it.
 """
@@ -24,6 +24,15 @@ def _rss_mib() -> float:
     """Current resident set of this process in MiB (Linux ``/proc/self/statm``)."""
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def _status_mib(field: str) -> float:
+    """A memory field of /proc/self/status (VmHWM: this process's peak resident set) in MiB."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024
+    raise OSError(f"/proc/self/status has no {field}")
 
 
 def first_render(args: argparse.Namespace) -> dict:
@@ -49,8 +58,6 @@ def first_render(args: argparse.Namespace) -> dict:
 
 def memory(args: argparse.Namespace) -> dict:
     """Render the classic scene once at ``args.width`` x ``args.height`` and ``args.spp``."""
-    import resource
-
     import drjit as dr
 
     import whitted_plugin
@@ -60,7 +67,7 @@ def memory(args: argparse.Namespace) -> dict:
 
     scene = classic_scene((args.width, args.height))
     integrator = scene.integrator()
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    before = _status_mib("VmHWM")
     trace: list[float] = []
 
     def progress(fraction: float) -> bool:
@@ -73,7 +80,9 @@ def memory(args: argparse.Namespace) -> dict:
     dr.sync_thread()
     seconds = time.perf_counter() - t0
     stats = integrator.stats
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+    # VmHWM, not ru_maxrss: Linux keeps ru_maxrss across fork and exec, so a child started by a large
+    # parent (the bench, pytest) would report the parent's size as its own peak.
+    peak = _status_mib("VmHWM")
     return {"width": args.width, "height": args.height, "spp": args.spp, "seconds": seconds,
             "passes": stats.passes, "rays": stats.rays, "memory_budget_mb": integrator.aa.memory_budget_mb,
             "peak_rss_mib": peak, "rss_before_render_mib": before,
