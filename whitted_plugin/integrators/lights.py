@@ -15,6 +15,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .random import hash_2d
+from .scene_info import scene_lobes
 
 SHADOWS = ("opaque", "transmissive")
 SHADINGS = ("physical", "classic")
@@ -29,7 +30,8 @@ INLINE_LIGHTS = 8
 class LightTable:
     """Shadow-sample table: for entry k, the emitter, its stratum and the side of its strata grid.
 
-    ``groups`` lists, per light, (emitter, first entry, side of its strata grid).
+    ``groups`` lists, per light, (emitter, first entry, side of its strata grid); ``lobes`` the
+    ray-spawning lobe kinds the scene's surfaces have (see :func:`.scene_info.scene_lobes`).
     """
 
     emitter: mi.UInt32
@@ -37,6 +39,7 @@ class LightTable:
     side: mi.UInt32
     count: int
     groups: list
+    lobes: set
 
 
 def build_light_table(scene: mi.Scene, area_samples: int, include_environment: bool) -> LightTable:
@@ -54,7 +57,8 @@ def build_light_table(scene: mi.Scene, area_samples: int, include_environment: b
             emitters.append(i)
             strata.append(j)
             sides.append(n)
-    return LightTable(mi.UInt32(emitters), mi.UInt32(strata), mi.UInt32(sides), len(emitters), groups)
+    return LightTable(mi.UInt32(emitters), mi.UInt32(strata), mi.UInt32(sides), len(emitters), groups,
+                      scene_lobes(scene))
 
 
 class Lighting:

@@ -83,22 +83,6 @@ def _next_level(parts, Queue):
     return queue, links
 
 
-def scene_lobes(scene: mi.Scene) -> set:
-    """Which ray-spawning lobes (delta reflection, delta transmission, null) the scene's surfaces have.
-
-    Children of a kind no surface can produce are not built at all. Instances hide their shapes'
-    BSDFs, so a scene with instances is assumed to have every kind.
-    """
-    kinds = {mi.BSDFFlags.DeltaReflection, mi.BSDFFlags.DeltaTransmission, mi.BSDFFlags.Null}
-    found = set()
-    for shape in scene.shapes():
-        bsdf = shape.bsdf()
-        if bsdf is None or shape.class_name() == "Instance":
-            return kinds
-        found |= {k for k in kinds if mi.has_flag(bsdf.flags(), k)}
-    return found
-
-
 class Wavefront:
     """Traces the Whitted ray tree of a batch of primary rays."""
 
@@ -123,7 +107,7 @@ class Wavefront:
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         levels: list[_Level] = []
         first_hit = None
-        lobes = scene_lobes(scene)
+        lobes = table.lobes
         for depth in range(self.max_depth):
             first = depth == 0
             ray_d = mi.Ray3f(queue.o, queue.d, dr.inf, ray.time if first else 0.0, ray.wavelengths)

@@ -136,17 +136,20 @@ def define() -> type:
                 raise ValueError("whitted: 'aa_grid' must be >= 1, 'aa_max_level' >= 0 and 'memory_budget' > 0")
             lighting = Lighting(self.shading, self.shadows, max_segments=max(2 * self.max_depth, 8))
             self.wavefront = Wavefront(self.max_depth, lighting, self.ambient, self.hide_emitters, self.aovs)
-            self._tables = {}
+            self._tables = None  # (scene key, its light table)
             self.stats = FrameStats()  # what the last render() cost
 
         def aov_names(self):
             return [c for name in self.aovs for c in AOV_CHANNELS[name]]
 
         def light_table(self, scene: mi.Scene):
-            key = id(scene)
-            if key not in self._tables:
-                self._tables = {key: build_light_table(scene, self.area_samples, self.shading == "physical")}
-            return self._tables[key]
+            """The scene's shadow-sample table, built once per scene (the last scene's is kept)."""
+            # Not the scene itself (it holds this integrator: a cycle Python cannot see) but its id and
+            # its emitters' ids; the table holds the emitters, so those ids cannot be reused meanwhile.
+            key = (id(scene), *(id(e) for e in scene.emitters()))
+            if self._tables is None or self._tables[0] != key:
+                self._tables = (key, build_light_table(scene, self.area_samples, self.shading == "physical"))
+            return self._tables[1]
 
         @property
         def last_ray_count(self) -> int:
