@@ -70,8 +70,11 @@ class Lighting:
         self.max_segments = max_segments
 
     def direct(self, scene: mi.Scene, table: LightTable, si: mi.SurfaceInteraction3f, bsdf: mi.BSDFPtr,
-               slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool):
-        """Light reflected towards ``si.wi`` by the smooth lobes; returns (radiance, shadow rays cast)."""
+               slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool, c_r: mi.Color3f | None = None):
+        """Light reflected towards ``si.wi`` by the smooth lobes; returns (radiance, shadow rays cast).
+
+        ``c_r``, the diffuse colour at ``si``, saves a lookup when the caller has it (classic shading).
+        """
         L = dr.zeros(mi.Color3f, dr.width(si))
         rays = dr.zeros(mi.UInt32, dr.width(si))
         if table.count == 0:
@@ -79,7 +82,7 @@ class Lighting:
         ctx = mi.BSDFContext()
         active = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
         if self.classic:
-            c_r = bsdf.eval_diffuse_reflectance(si, active)
+            c_r = bsdf.eval_diffuse_reflectance(si, active) if c_r is None else c_r
             c_p = bsdf.eval_attribute_3("specular_reflectance", si, active)
             p = bsdf.eval_attribute_1("exponent", si, active)
             seed_model = active & bsdf.has_attribute("exponent", active)

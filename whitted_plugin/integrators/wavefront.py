@@ -120,11 +120,15 @@ class Wavefront:
             contrib = dr.zeros(mi.Color3f, dr.width(si))
             if not (first and self.hide_emitters):
                 contrib += si.emitter(scene).eval(si)
+            # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
+            c_r = None
+            if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
+                c_r = bsdf.eval_diffuse_reflectance(si, hit)
             local, shadow_rays = self.lighting.direct(
-                scene, table, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit)
+                scene, table, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r)
             contrib += local
             if self.has_ambient:
-                contrib += self.ambient * bsdf.eval_diffuse_reflectance(si, hit)
+                contrib += self.ambient * c_r
             contrib *= queue.beta
             cast = shadow_rays + 1
 
@@ -132,7 +136,7 @@ class Wavefront:
                 first_hit = (hit | (scene.environment() is not None),
                              dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
                              dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
-                             bsdf.eval_diffuse_reflectance(si, hit) if "albedo" in self.aovs else None)
+                             c_r if "albedo" in self.aovs else None)
             last = depth + 1 == self.max_depth
             parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes)
             dr.eval(contrib, cast, parts, first_hit if first else None)
