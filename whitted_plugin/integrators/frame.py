@@ -105,7 +105,8 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
             dr.scatter_add(counts, result.rays, samples.pixel, samples.inside)
             dr.eval(block.tensor(), counts)
             del samples, rays, weight, result, L, sampler
-            if len(bands) > 1 and _resident_mb() > start_mb + aa.memory_budget_mb:
+            resident = _resident_mb()
+            if len(bands) > 1 and (resident is None or resident > start_mb + aa.memory_budget_mb):
                 # The tree's arrays differ in size from pass to pass and Dr.Jit's allocator keeps
                 # every size it has seen: give them back once they exceed the budget (not after every
                 # pass: fresh pages cost a third of a pass's time).
@@ -125,13 +126,14 @@ def render_frame(trace, aov_names: list[str], aov_values, scene: mi.Scene, senso
     return image
 
 
-def _resident_mb() -> float:
-    """This process's resident memory in MiB (Linux), or infinity where it cannot be read."""
+def _resident_mb() -> float | None:
+    """This process's resident memory in MiB (Linux), or None where it cannot be read (then the
+    allocator is flushed after every pass)."""
     try:
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
     except (OSError, ValueError, IndexError):
-        return float("inf")
+        return None
 
 
 def _depth_from_eye(result, rays, eye) -> None:
