@@ -105,3 +105,13 @@ def test_glass_triangle_mesh_refracts_like_the_analytic_glass_sphere(tmp_path):
     analytic = render_rgb(scene({"type": "sphere"}), 4)
     assert analytic.mean() > 0.5
     assert abs(mesh.mean() - analytic.mean()) / analytic.mean() < 0.02
+
+
+def test_min_weight_drops_faint_branches_and_changes_the_image_by_under_one_percent_of_its_peak():
+    exact = glass_scene(12)
+    scene_cut = glass_scene(12)
+    integrator_cut = mi.load_dict({"type": "whitted", "max_depth": 12, "min_weight": 1e-3})
+    a = np.array(mi.render(exact, spp=4))
+    b = np.array(mi.render(scene_cut, spp=4, integrator=integrator_cut))
+    assert integrator_cut.last_ray_count < exact.integrator().last_ray_count
+    assert np.abs(a - b).max() < 1e-2 * a.max()

@@ -86,8 +86,10 @@ def _next_level(parts, Queue):
 class Wavefront:
     """Traces the Whitted ray tree of a batch of primary rays."""
 
-    def __init__(self, max_depth: int, lighting: Lighting, ambient, hide_emitters: bool, aovs=()):
+    def __init__(self, max_depth: int, lighting: Lighting, ambient, hide_emitters: bool, aovs=(),
+                 min_weight: float = 0.0):
         self.max_depth = max_depth
+        self.min_weight = min_weight  # rays whose throughput is at most this are not traced
         self.aovs = set(aovs)
         self.lighting = lighting
         self.ambient = mi.Color3f(ambient)
@@ -170,7 +172,7 @@ class Wavefront:
             active = hit & mi.has_flag(bsdf.flags(), flag)
             bs, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), active)
             beta = queue.beta * w
-            live = active & (bs.pdf > 0) & (dr.max(beta) > 0)
+            live = active & (bs.pdf > 0) & (dr.max(beta) > self.min_weight)
             wo = si.to_world(bs.wo)
             children.append((live, Queue(si.spawn_ray(wo).o, wo, beta, queue.slot)))
         if mi.BSDFFlags.Null not in lobes:
@@ -178,6 +180,6 @@ class Wavefront:
         # Null (cut-out) surfaces: the ray goes on unchanged, weighted by the null transmission.
         active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)
-        live = active & (dr.max(beta) > 0)
+        live = active & (dr.max(beta) > self.min_weight)
         children.append((live, Queue(si.spawn_ray(ray.d).o, ray.d, beta, queue.slot)))
         return children

@@ -67,6 +67,12 @@ def define() -> type:
            - |int|
            - Stratified shadow samples per area light or environment, rounded up to a square
              (16 = 4 x 4). (Default: 16)
+         * - min_weight
+           - |float|
+           - Adaptive tree depth (Hall and Greenberg's): a mirror, refracted or pass-through ray whose
+             throughput is at most this (in every channel) is not traced. 0 traces every live branch
+             down to ``max_depth`` exactly; 1e-3 drops the long chains of faint internal reflections
+             inside glass, whose light is below that fraction of the pixel. (Default: 0)
          * - hide_emitters
            - |bool|
            - Hide emitters (and the environment) seen directly by the camera. (Default: false)
@@ -124,6 +130,9 @@ def define() -> type:
             if self.area_samples < 1:
                 raise ValueError(f"whitted: 'area_samples' must be >= 1, got {self.area_samples}")
             self.hide_emitters = bool(props.get("hide_emitters", False))
+            self.min_weight = float(props.get("min_weight", 0.0))
+            if self.min_weight < 0:
+                raise ValueError(f"whitted: 'min_weight' must be >= 0, got {self.min_weight}")
             ambient = props.get("ambient", 0.0)
             self.ambient = [float(ambient)] * 3 if isinstance(ambient, (int, float)) else [float(c) for c in ambient]
             self.aovs = parse_aovs(str(props.get("aovs", "")))
@@ -135,7 +144,8 @@ def define() -> type:
             if self.aa.grid < 1 or self.aa.max_level < 0 or self.aa.memory_budget_mb <= 0:
                 raise ValueError("whitted: 'aa_grid' must be >= 1, 'aa_max_level' >= 0 and 'memory_budget' > 0")
             lighting = Lighting(self.shading, self.shadows, max_segments=max(2 * self.max_depth, 8))
-            self.wavefront = Wavefront(self.max_depth, lighting, self.ambient, self.hide_emitters, self.aovs)
+            self.wavefront = Wavefront(self.max_depth, lighting, self.ambient, self.hide_emitters, self.aovs,
+                                       self.min_weight)
             self._tables = None  # (scene key, its light table)
             self.stats = FrameStats()  # what the last render() cost
 

@@ -32,6 +32,7 @@ SKIPPED = ("Material", "Shader", "NodeGraph", "RenderSettings", "RenderProduct",
 INTEGRATOR_SETTINGS = {  # whitted:* attribute -> (integrator parameter, type)
     "max_depth": int, "shading": str, "ambient": "rgb", "shadows": str, "area_samples": int,
     "hide_emitters": bool, "aa": str, "aa_grid": int, "aa_threshold": "rgb", "aa_max_level": int,
+    "min_weight": float,
 }
 DEFAULT_SPP = 4
 
