@@ -178,13 +178,8 @@ def render(scene, spp: int, opts: RenderOptions, progress=None, should_stop=None
             if progress is not None:
                 head = f"Pass {i + 1}/{len(plan)}, " if len(plan) > 1 else ""
                 progress((i + fraction) / len(plan), f"{head}{label}, {fraction:.0%}")
-            if should_stop is not None and should_stop():
-                if aa == "adaptive":
-                    # The integrator's adaptive mode does not act on the answer (it traces all its
-                    # levels): stop it from here, between two of its passes.
-                    raise Cancelled(i, len(plan))
-                return True  # the integrator stops after its current pass (RenderCancelled)
-            return False
+            # True: the integrator stops after its current pass (or adaptive level) with RenderCancelled.
+            return should_stop is not None and should_stop()
 
         if should_stop is not None and should_stop():
             if total is None:
