@@ -7,44 +7,14 @@ import math
 import mitsuba as mi
 import numpy as np
 
-_NOSAMPLE = "test_whitted_transport_only"
-
 
 def register_no_sample_bsdf() -> str:
-    """A BSDF that evaluates the wrapped one but never samples it (REFERENCES section 2).
+    """The validation suite's BSDF wrapper that leaves Mitsuba's ``path`` with Whitted's transport
+    (REFERENCES section 2): registered for the active variant, its plugin name returned."""
+    from validation.render import NOSAMPLE, ensure_variant
 
-    Wrapping every diffuse BSDF in it leaves Mitsuba's ``path`` with exactly Whitted's transport:
-    light -> one diffuse vertex -> any number of specular bounces -> eye.
-    """
-
-    class NoSample(mi.BSDF):
-        def __init__(self, props):
-            super().__init__(props)
-            self.nested = props.get("nested")
-            self.m_flags = self.nested.flags()
-            self.m_components = [self.nested.flags(i) for i in range(self.nested.component_count())]
-
-        def sample(self, ctx, si, s1, s2, active=True):
-            bs, _ = self.nested.sample(ctx, si, s1, s2, active)
-            return bs, mi.Color3f(0.0)
-
-        def eval(self, ctx, si, wo, active=True):
-            return self.nested.eval(ctx, si, wo, active)
-
-        def pdf(self, ctx, si, wo, active=True):
-            return self.nested.pdf(ctx, si, wo, active)
-
-        def eval_pdf(self, ctx, si, wo, active=True):
-            return self.nested.eval_pdf(ctx, si, wo, active)
-
-        def eval_diffuse_reflectance(self, si, active=True):
-            return self.nested.eval_diffuse_reflectance(si, active)
-
-        def traverse(self, callback):
-            callback.put("nested", self.nested, mi.ParamFlags.NonDifferentiable)
-
-    mi.register_bsdf(_NOSAMPLE, lambda props: NoSample(props))
-    return _NOSAMPLE
+    ensure_variant()
+    return NOSAMPLE
 
 
 def glass_mirror_scene(integrator: dict, *, wrap_floor: bool, res: int = 48, drop=()) -> mi.Scene:

@@ -166,23 +166,30 @@ def test_delta_bsdfs_match_path_in_the_mean(bsdf):
 
 
 def test_an_area_light_is_seen_directly_and_in_a_mirror():
-    light = {"type": "rectangle", "to_world": T().translate([0, 0, 3]) @ T().rotate([0, 1, 0], 180) @ T().scale(0.5),
-             "emitter": {"type": "area", "radiance": 4.0}}
-    def scene(hide):
+    facing_camera = T().translate([0, 0, 3]) @ T().rotate([0, 1, 0], 180)
+
+    def scene(layout, hide):
+        shapes = {
+            # In front of the camera, facing it.
+            "direct": {"light": {"type": "rectangle", "to_world": facing_camera @ T().scale(0.5),
+                                 "emitter": {"type": "area", "radiance": 4.0}}},
+            # Behind the camera, facing a perfect mirror in front of it.
+            "mirror": {"light": {"type": "rectangle", "to_world": T().translate([0, 0, -3]) @ T().scale(0.5),
+                                 "emitter": {"type": "area", "radiance": 4.0}},
+                       "mirror": {"type": "rectangle", "to_world": facing_camera, "bsdf": {"type": "conductor"}}},
+        }[layout]
         return mi.load_dict({
             "type": "scene", "integrator": {"type": "whitted", "hide_emitters": hide},
             "sensor": {"type": "perspective", "fov": 60, "to_world": T().look_at(origin=[0, 0, 0], target=[0, 0, 1],
                                                                                  up=[0, 1, 0]),
                        "film": {"type": "hdrfilm", "width": 32, "height": 32, "rfilter": {"type": "box"},
                                 "pixel_format": "rgb"}},
-            "light": light,
-            "mirror": {"type": "rectangle", "to_world": T().translate([0, 0, -1]) @ T().scale(0.5),
-                       "bsdf": {"type": "conductor"}},
+            **shapes,
         })
-    seen = render_rgb(scene(False), 4)
-    assert seen.max() == pytest.approx(4.0, rel=1e-5)  # direct view of the emitter
-    hidden = render_rgb(scene(True), 4)
-    assert hidden.max() == 0.0  # hidden from the camera; the mirror behind the camera sees nothing else
+    assert render_rgb(scene("direct", False), 4).max() == pytest.approx(4.0, rel=1e-5)
+    assert render_rgb(scene("direct", True), 4).max() == 0.0  # hidden from the camera
+    for hide in (False, True):  # a reflection is not a direct view: hide_emitters keeps it
+        assert render_rgb(scene("mirror", hide), 4).max() == pytest.approx(4.0, rel=1e-5)
 
 
 def test_same_seed_gives_a_bit_identical_image_and_another_seed_does_not():

@@ -10,10 +10,9 @@ import time
 
 from ..errors import RenderCancelled
 from ..integrators.camera import AA_MODES
+from ..integrators.lights import SHADINGS
 from ..scene_io import LoadOptions, SceneError, load_scene
 from .errors import UsageError
-
-SHADINGS = ("physical", "classic")
 
 
 def parse_resolution(text: str) -> tuple[int, int]:

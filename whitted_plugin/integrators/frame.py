@@ -11,7 +11,7 @@ import mitsuba as mi
 
 from ..errors import RenderCancelled
 from .adaptive import render_adaptive
-from .camera import Band, band_samples, border, camera_rays, prepare_sampler
+from .camera import band_samples, border, camera_rays, prepare_sampler
 from .passes import BYTES_PER_LANE, plan_bands
 from .random import hash_2d
 
@@ -201,4 +201,4 @@ def _with_channel(image: mi.TensorXf, values: mi.Float, channel: int) -> mi.Tens
     return mi.TensorXf(data, image.shape)
 
 
-__all__ = ["AASettings", "Band", "FrameStats", "RenderCancelled", "render_frame"]
+__all__ = ["AASettings", "FrameStats", "RenderCancelled", "render_frame"]
