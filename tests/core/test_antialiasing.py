@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import whitted_plugin
-from whitted_plugin.integrators.camera import Band, band_samples
+from whitted_plugin.sampling import Band, GridPattern, JitterPattern
 
 T = mi.ScalarTransform4f
 RES = 16
@@ -56,7 +56,7 @@ def test_grid_puts_n_by_n_samples_at_cell_centres(n):
 
 def test_grid_sample_positions_are_exact_cell_centres():
     film = mi.load_dict({"type": "hdrfilm", "width": 4, "height": 2, "rfilter": {"type": "box"}})
-    s = band_samples(film, Band(0, 2, 0), 9, "grid", 3, None, mi.UInt32(0))
+    s = GridPattern(3).band_samples(film, Band(0, 2, 0), 9, None, mi.UInt32(0))
     pos = np.array(s.pos).T
     pixel = np.array(s.pixel)
     k = np.arange(len(pixel)) % 9
@@ -67,7 +67,7 @@ def test_grid_sample_positions_are_exact_cell_centres():
 def test_jitter_keeps_each_sample_inside_its_cell():
     film = mi.load_dict({"type": "hdrfilm", "width": 8, "height": 8, "rfilter": {"type": "box"}})
     n, spp = 4, 2
-    s = band_samples(film, Band(0, 8, 0), n * n * spp, "jitter", n, None, mi.UInt32(5))
+    s = JitterPattern(n).band_samples(film, Band(0, 8, 0), n * n * spp, None, mi.UInt32(5))
     pos, pixel = np.array(s.pos).T, np.array(s.pixel)
     k = np.arange(len(pixel)) % (n * n)
     frac = (pos - np.stack([pixel % 8, pixel // 8], -1)) * n

@@ -15,7 +15,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-from ..integrators.camera import camera_rays
+from ..integrators.frame import camera_rays
 from .common import Timing, kernel_log, sync
 
 

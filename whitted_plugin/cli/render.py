@@ -8,9 +8,8 @@ import signal
 import sys
 import time
 
+from .. import settings
 from ..errors import RenderCancelled
-from ..integrators.camera import AA_MODES
-from ..integrators.lights import SHADINGS
 from ..scene_io import LoadOptions, SceneError, load_scene
 from .errors import UsageError
 
@@ -46,49 +45,16 @@ def _int_at_least(minimum: int):
 _positive, _non_negative = _int_at_least(1), _int_at_least(0)
 
 
-def _threshold(text: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or R,G,B, got {text!r}") from None
-    if len(values) not in (1, 3) or min(values) < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative number or R,G,B, got {text!r}")
-    return values * 3 if len(values) == 1 else values
-
-
-def parse_size(text: str) -> float:
-    """``"512M"``, ``"2G"``, ``"1500"`` (megabytes) -> megabytes."""
-    units = {"K": 1 / 1024, "M": 1.0, "G": 1024.0}
-    t = text.strip().upper().removesuffix("B").removesuffix("I")
-    scale = units.get(t[-1:])
-    try:
-        value = float(t[:-1] if scale else t) * (scale or 1.0)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"bad size {text!r}: expected e.g. 512M or 2G") from None
-    if value < 16:
-        raise argparse.ArgumentTypeError(f"bad size {text!r}: at least 16M")
-    return value
-
-
 def add_parser(sub) -> None:
     p = sub.add_parser("render", help="render a scene to an image",
                        description="Render a Mitsuba XML or USD scene with the Whitted integrator.")
     p.add_argument("scene", help="scene file (.xml, .usd, .usda, .usdc, .usdz)")
     p.add_argument("-o", "--output", required=True, help="output image: .exr (linear, with AOVs) or .png (sRGB)")
     p.add_argument("--spp", type=_positive, help="samples per pixel (default: the scene's sampler)")
-    p.add_argument("--max-depth", type=_positive, help="longest chain of rays, the eye ray included")
     p.add_argument("--resolution", type=parse_resolution, metavar="WxH", help="image size, e.g. 640x480")
     p.add_argument("--variant", help="Mitsuba variant, e.g. llvm_ad_rgb or cuda_ad_rgb (default: best available)")
-    p.add_argument("--shading", choices=SHADINGS, help="physical (Mitsuba units) or classic (the seed's model)")
-    p.add_argument("--aov", default="", metavar="LIST", help="extra channels for EXR: depth,normal,albedo,rays")
     p.add_argument("--seed", type=_non_negative, default=0, help="random seed (default: 0)")
-    p.add_argument("--aa", choices=AA_MODES, help="antialiasing: sampler (the scene's), grid, jitter or adaptive")
-    p.add_argument("--aa-grid", type=_positive, metavar="N", help="N x N cells per pixel for grid and jitter")
-    p.add_argument("--aa-threshold", type=_threshold, metavar="T|R,G,B",
-                   help="adaptive: per-channel contrast that triggers subdivision (default 0.25,0.2,0.4)")
-    p.add_argument("--aa-max-level", type=_non_negative, metavar="L", help="adaptive: deepest subdivision")
-    p.add_argument("--memory-budget", type=parse_size, metavar="SIZE",
-                   help="memory the wavefront may use, e.g. 512M or 2G (default 1G); larger renders run in passes")
+    settings.add_arguments(p.add_argument_group("integrator settings (default: the scene's, else as shown)"))
     p.add_argument("--camera", metavar="PRIM_PATH", help="USD camera prim to render through")
     p.add_argument("--frame", type=float, help="USD time code to render")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
@@ -98,37 +64,27 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     # Validate everything cheap before loading Mitsuba and the scene.
     from ..imageio import check_output_path, write_image
-    from ..integrators.whitted import parse_aovs
     try:
         out = check_output_path(args.output)
-        aovs = parse_aovs(args.aov)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    if aovs and out.suffix.lower() == ".png":
-        raise UsageError(f"AOVs ({args.aov}) need an .exr output; '{out}' is a PNG")
+    overrides = settings.from_args(args)
+    if overrides.get("aovs") and out.suffix.lower() == ".png":
+        raise UsageError(f"AOVs ({','.join(overrides['aovs'])}) need an .exr output; '{out}' is a PNG")
 
     import drjit as dr
 
     import whitted_plugin
+
+    from ..integrators.film import channel_names
 
     try:
         variant = whitted_plugin.set_variant(args.variant)
     except (ValueError, AttributeError, ImportError, RuntimeError) as e:
         raise UsageError(f"cannot use variant {args.variant!r}: {e}") from None
 
-    overrides: dict = {}
-    if args.max_depth is not None:
-        overrides["max_depth"] = args.max_depth
-    if args.shading is not None:
-        overrides["shading"] = args.shading
-    if aovs:
-        overrides["aovs"] = ",".join(aovs)
-    for name in ("aa", "aa_grid", "aa_max_level", "memory_budget"):
-        if getattr(args, name) is not None:
-            overrides[name] = getattr(args, name)
-    if args.aa_threshold is not None:
-        overrides["aa_threshold"] = args.aa_threshold
-    options = LoadOptions(integrator=overrides, resolution=args.resolution, camera=args.camera, frame=args.frame)
+    options = LoadOptions(integrator=settings.to_mitsuba(overrides), resolution=args.resolution, camera=args.camera,
+                          frame=args.frame)
     try:
         scene = load_scene(args.scene, options)
     except SceneError as e:
@@ -156,23 +112,15 @@ def run(args: argparse.Namespace) -> int:
     progress.close()
 
     pixels = image.numpy()
-    channels = _channel_names(film, integrator, pixels.shape[2])
+    channels = channel_names(film, integrator.config.aovs)
     write_image(out, pixels, channels)
     stats = integrator.stats
     if not args.quiet:
         per_pixel = stats.primary / (width * height)
         passes = f", {stats.passes} passes" if stats.passes > 1 else ""
-        print(f"{args.scene}: {width}x{height}, {per_pixel:.3g} samples/pixel ({integrator.aa.mode}), {variant}, "
+        print(f"{args.scene}: {width}x{height}, {per_pixel:.3g} samples/pixel ({integrator.pattern.name}), {variant}, "
               f"{elapsed:.2f} s{passes}, {stats.rays:,} rays, {stats.rays / elapsed / 1e6:.1f} M rays/s -> {out}")
     return 0
-
-
-def _channel_names(film, integrator, count: int) -> list[str]:
-    import mitsuba as mi
-
-    base = ["R", "G", "B"] + (["A"] if mi.has_flag(film.flags(), mi.FilmFlags.Alpha) else [])
-    names = base + integrator.aov_names()
-    return names if len(names) == count else [f"C{i}" for i in range(count)]
 
 
 class _Progress:

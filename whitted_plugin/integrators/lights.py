@@ -14,12 +14,7 @@ from dataclasses import dataclass
 import drjit as dr
 import mitsuba as mi
 
-from .random import hash_2d
-from .scene_info import scene_lobes
-
-SHADOWS = ("opaque", "transmissive")
-SHADINGS = ("physical", "classic")
-
+from ..sampling.random import hash_2d
 
 # Up to this many lights, each light's code is inlined with direct calls; more go through one loop
 # over the table with virtual calls, so that the kernel does not grow with the number of lights.
@@ -30,8 +25,9 @@ INLINE_LIGHTS = 8
 class LightTable:
     """Shadow-sample table: for entry k, the emitter, its stratum and the side of its strata grid.
 
-    ``groups`` lists, per light, (emitter, first entry, side of its strata grid); ``lobes`` the
-    ray-spawning lobe kinds the scene's surfaces have (see :func:`.scene_info.scene_lobes`).
+    ``groups`` lists, per light, (emitter, first entry, side of its strata grid); ``emitters`` holds
+    every emitter of the scene it was built for (so that their identities key a cache safely);
+    ``key`` is that cache key, set by whoever caches the table.
     """
 
     emitter: mi.UInt32
@@ -39,14 +35,15 @@ class LightTable:
     side: mi.UInt32
     count: int
     groups: list
-    lobes: set
+    emitters: list
+    key: tuple = ()
 
 
-def build_light_table(scene: mi.Scene, area_samples: int, include_environment: bool) -> LightTable:
-    """Flatten the scene's emitters into shadow-sample entries."""
+def build_light_table(scene_emitters: list, area_samples: int, include_environment: bool) -> LightTable:
+    """Flatten a scene's emitters (``scene.emitters()``, in order) into shadow-sample entries."""
     side = max(1, math.ceil(math.sqrt(area_samples)))
     emitters, strata, sides, groups = [], [], [], []
-    for i, emitter in enumerate(scene.emitters()):
+    for i, emitter in enumerate(scene_emitters):
         infinite = mi.has_flag(emitter.flags(), mi.EmitterFlags.Infinite)
         delta = mi.has_flag(emitter.flags(), mi.EmitterFlags.Delta)
         if infinite and not delta and not include_environment:
@@ -58,7 +55,7 @@ def build_light_table(scene: mi.Scene, area_samples: int, include_environment: b
             strata.append(j)
             sides.append(n)
     return LightTable(mi.UInt32(emitters), mi.UInt32(strata), mi.UInt32(sides), len(emitters), groups,
-                      scene_lobes(scene))
+                      list(scene_emitters))
 
 
 class Lighting:

@@ -96,10 +96,11 @@ class Wavefront:
         self.has_ambient = any(float(c) > 0 for c in ambient)
         self.hide_emitters = hide_emitters
 
-    def trace(self, scene: mi.Scene, table: LightTable, ray: mi.Ray3f, seed: int, ids: mi.UInt32 | None = None,
-              progress=None) -> TraceResult:
+    def trace(self, scene: mi.Scene, table: LightTable, lobes: set, ray: mi.Ray3f, seed: int,
+              ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
         """Trace the trees of ``ray``; ``ids`` (default: the lane index) key each tree's random numbers.
 
+        ``lobes``: the ray-spawning lobe kinds the scene's surfaces have (:func:`.scene_info.scene_lobes`).
         ``progress(fraction)``, when given, is called after each depth.
         """
         n = dr.width(ray)
@@ -109,7 +110,6 @@ class Wavefront:
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         levels: list[_Level] = []
         first_hit = None
-        lobes = table.lobes
         for depth in range(self.max_depth):
             first = depth == 0
             ray_d = mi.Ray3f(queue.o, queue.d, dr.inf, ray.time if first else 0.0, ray.wavelengths)

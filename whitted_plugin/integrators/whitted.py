@@ -4,162 +4,82 @@ from __future__ import annotations
 
 import drjit as dr
 import mitsuba as mi
+import numpy as np
 
-from .camera import AA_MODES
-from .frame import AASettings, FrameStats, render_frame
-from .lights import SHADINGS, SHADOWS, Lighting, build_light_table
+from .. import settings
+from ..sampling import FrameStats, pattern_for
+from .film import aov_channel_names, aov_values
+from .frame import render_frame
+from .lights import Lighting, LightTable, build_light_table
+from .scene_info import scene_lobes
 from .wavefront import Wavefront
 
-AOV_CHANNELS = {
-    "depth": ["depth.Z"],
-    "normal": ["normal.X", "normal.Y", "normal.Z"],
-    "albedo": ["albedo.R", "albedo.G", "albedo.B"],
-    "rays": ["rays.count"],
-}
+_DOC_HEAD = r"""
+Whitted ray tracer (:monosp:`whitted`)
+--------------------------------------
+
+"""
+
+_DOC_TAIL = r"""
+
+The ray tree is deterministic: at a surface that both reflects and transmits, both rays are
+traced with their weights, with no Russian roulette and no random lobe choice; every light is
+sampled at every shaded point. Delta lobes (mirrors, dielectrics, cut-outs) spawn rays; smooth
+lobes are lit by shadow rays only. The tree is traced breadth first over a compacted queue of live
+rays, so only live branches cost time.
+
+``render()`` renders through the sampling pattern of ``aa`` (:mod:`whitted_plugin.sampling`) and
+also takes ``progress(fraction) -> stop?``; ``sample()`` (what Mitsuba's ``aov``, ``moment`` and
+the like call) traces the same trees, keyed by numbers drawn from the sampler it is given. Both go
+through :meth:`trace`.
+"""
 
 
-def parse_aovs(spec: str) -> list[str]:
-    """``"depth,normal"`` -> ``["depth", "normal"]``, rejecting unknown names."""
-    names = [s.strip() for s in spec.split(",") if s.strip()]
-    unknown = [n for n in names if n not in AOV_CHANNELS]
-    if unknown:
-        raise ValueError(f"unknown AOV {', '.join(map(repr, unknown))}; choose from {', '.join(AOV_CHANNELS)}")
-    return list(dict.fromkeys(names))
+def seed_value(seed) -> int:
+    """A render seed given as a Python int or a Dr.Jit / Mitsuba scalar (``mi.UInt32(3)``)."""
+    if isinstance(seed, (int, np.integer)):
+        return int(seed)
+    if dr.is_array_v(seed) and dr.width(seed) == 1:
+        return int(np.asarray(seed.numpy()).ravel()[0])
+    raise TypeError(f"whitted: the seed must be an integer, got {type(seed).__name__}")
 
 
-def _choice(props: mi.Properties, name: str, default: str, allowed: tuple[str, ...]) -> str:
-    value = str(props.get(name, default))
-    if value not in allowed:
-        raise ValueError(f"whitted: '{name}' must be one of {', '.join(allowed)}, got {value!r}")
-    return value
+def sample_ids(sampler: mi.Sampler) -> mi.UInt32:
+    """Per-lane keys for the tree's random numbers, drawn from ``sampler`` (two draws, 24 bits each)."""
+    a = mi.UInt32(sampler.next_1d() * 16777216.0)
+    b = mi.UInt32(sampler.next_1d() * 16777216.0)
+    return a ^ (b << 8)
 
 
 def define() -> type:
     """Define the integrator class for the active Mitsuba variant."""
 
     class WhittedIntegrator(mi.SamplingIntegrator):
-        r"""
-        Whitted ray tracer (:monosp:`whitted`)
-        --------------------------------------
-
-        .. pluginparameters::
-
-         * - max_depth
-           - |int|
-           - Longest chain of rays, the eye ray included: a chain lights up to ``max_depth`` hits
-             and the last spawns nothing. Equivalent to ``path`` with ``max_depth + 1``. (Default: 8)
-         * - shading
-           - |string|
-           - ``physical``: the scene's BSDFs and emitters in their physical units (equal in
-             expectation to ``path`` on scenes without diffuse interreflection). ``classic``: the
-             seed's model :math:`c_r c_a + \sum_i S_i (c_r c_l \max(0, n\cdot l) + c_l c_p \max(0,
-             h\cdot n)^p)` without :math:`1/\pi`; BSDFs other than ``whitted`` are evaluated times
-             :math:`\pi`, and environments only colour escaping rays. (Default: physical)
-         * - ambient
-           - |spectrum|
-           - Ambient colour :math:`c_a`, added as :math:`c_r c_a` at every hit. (Default: 0)
-         * - shadows
-           - |string|
-           - ``opaque``: any surface blocks a shadow ray. ``transmissive``: a shadow ray passes
-             through transmissive surfaces, attenuated by their transmittance, per channel, without
-             bending. (Default: opaque)
-         * - area_samples
-           - |int|
-           - Stratified shadow samples per area light or environment, rounded up to a square
-             (16 = 4 x 4). (Default: 16)
-         * - min_weight
-           - |float|
-           - Adaptive tree depth (Hall and Greenberg's): a mirror, refracted or pass-through ray whose
-             throughput is at most this (in every channel) is not traced. 0 traces every live branch
-             down to ``max_depth`` exactly; 1e-3 drops the long chains of faint internal reflections
-             inside glass, whose light is below that fraction of the pixel. (Default: 0)
-         * - hide_emitters
-           - |bool|
-           - Hide emitters (and the environment) seen directly by the camera. (Default: false)
-         * - aa
-           - |string|
-           - Antialiasing. ``sampler``: ``spp`` samples per pixel placed by the scene's sampler and
-             filtered by the film's filter. ``grid``: ``aa_grid x aa_grid`` samples at the cell centres
-             of each pixel (``spp`` is ignored). ``jitter``: the same cells, each sample at a random
-             place inside its cell, ``spp`` such grids. ``adaptive``: Whitted's adaptive
-             supersampling: pixel corners (shared between neighbours) and centres first, then
-             subdivision where the samples differ by more than ``aa_threshold``, down to
-             ``aa_max_level``. Grid, jitter and adaptive are box filtered. (Default: sampler)
-         * - aa_grid
-           - |int|
-           - Cells per side of the grid and jitter patterns (the seed's 3 x 3 and 4 x 4). (Default: 3)
-         * - aa_threshold
-           - |spectrum|
-           - Per-channel contrast :math:`(max - min) / (max + min)` above which adaptive sampling
-             subdivides. (Default: 0.25, 0.2, 0.4, Rayshade's)
-         * - aa_max_level
-           - |int|
-           - Deepest subdivision of adaptive sampling: a pixel gets at most
-             :math:`2^{level} \times 2^{level}` centre samples. (Default: 3: the bench found level 3
-             beats grid 4 x 4 on the classic scene with a third of its primary rays, level 2 not quite)
-         * - memory_budget
-           - |float|
-           - Megabytes the wavefront may use: larger renders are split into passes of whole rows.
-             Grid, jitter and adaptive give the same image bit for bit; in sampler mode each pass
-             seeds the scene's sampler anew, so the image is statistically the same but not
-             identical to a single pass. (Default: 1024)
-         * - aovs
-           - |string|
-           - Comma-separated extra channels: ``depth`` (distance from the camera to the first hit
-             along the eye ray, 0 on a miss),
-             ``normal`` (its world-space shading normal), ``albedo`` (its diffuse reflectance),
-             ``rays`` (rays cast for the pixel, all samples and shadow rays included). (Default: none)
-
-        The ray tree is deterministic: at a surface that both reflects and transmits, both rays are
-        traced with their weights, with no Russian roulette and no random lobe choice; every light
-        is sampled at every shaded point. Delta lobes (mirrors, dielectrics, cut-outs) spawn rays;
-        smooth lobes are lit by shadow rays only. The tree is traced breadth first over a
-        compacted queue of live rays, so only live branches cost time.
-        """
-
         def __init__(self, props: mi.Properties):
             super().__init__(props)
-            if not mi.is_rgb or mi.is_polarized:
-                raise ValueError(f"whitted: variant {mi.variant()} is not supported; use an *_rgb variant")
-            self.max_depth = int(props.get("max_depth", 8))
-            if self.max_depth < 1:
-                raise ValueError(f"whitted: 'max_depth' must be >= 1, got {self.max_depth}")
-            self.shading = _choice(props, "shading", "physical", SHADINGS)
-            self.shadows = _choice(props, "shadows", "opaque", SHADOWS)
-            self.area_samples = int(props.get("area_samples", 16))
-            if self.area_samples < 1:
-                raise ValueError(f"whitted: 'area_samples' must be >= 1, got {self.area_samples}")
-            self.hide_emitters = bool(props.get("hide_emitters", False))
-            self.min_weight = float(props.get("min_weight", 0.0))
-            if self.min_weight < 0:
-                raise ValueError(f"whitted: 'min_weight' must be >= 0, got {self.min_weight}")
-            ambient = props.get("ambient", 0.0)
-            self.ambient = [float(ambient)] * 3 if isinstance(ambient, (int, float)) else [float(c) for c in ambient]
-            self.aovs = parse_aovs(str(props.get("aovs", "")))
-            threshold = props.get("aa_threshold", [0.25, 0.2, 0.4])
-            threshold = [float(threshold)] * 3 if isinstance(threshold, (int, float)) else [float(c) for c in threshold]
-            self.aa = AASettings(mode=_choice(props, "aa", "sampler", AA_MODES), grid=int(props.get("aa_grid", 3)),
-                                 threshold=tuple(threshold), max_level=int(props.get("aa_max_level", 3)),
-                                 memory_budget_mb=float(props.get("memory_budget", 1024.0)))
-            if self.aa.grid < 1 or self.aa.max_level < 0 or self.aa.memory_budget_mb <= 0:
-                raise ValueError("whitted: 'aa_grid' must be >= 1, 'aa_max_level' >= 0 and 'memory_budget' > 0")
-            lighting = Lighting(self.shading, self.shadows, max_segments=max(2 * self.max_depth, 8))
-            self.wavefront = Wavefront(self.max_depth, lighting, self.ambient, self.hide_emitters, self.aovs,
-                                       self.min_weight)
-            self._tables = None  # (scene key, its light table)
+            self.config = settings.parse_properties(props)
+            c = self.config
+            self.pattern = pattern_for(c)
+            lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * c.max_depth, 8))
+            self.wavefront = Wavefront(c.max_depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
+            self._table: LightTable | None = None
             self.stats = FrameStats()  # what the last render() cost
 
         def aov_names(self):
-            return [c for name in self.aovs for c in AOV_CHANNELS[name]]
+            return aov_channel_names(self.config.aovs)
 
-        def light_table(self, scene: mi.Scene):
-            """The scene's shadow-sample table, built once per scene (the last scene's is kept)."""
-            # Not the scene itself (it holds this integrator: a cycle Python cannot see) but its id and
-            # its emitters' ids; the table holds the emitters, so those ids cannot be reused meanwhile.
-            key = (id(scene), *(id(e) for e in scene.emitters()))
-            if self._tables is None or self._tables[0] != key:
-                self._tables = (key, build_light_table(scene, self.area_samples, self.shading == "physical"))
-            return self._tables[1]
+        def light_table(self, scene: mi.Scene) -> LightTable:
+            """The scene's shadow-sample table, rebuilt when the scene's emitters change.
+
+            Keyed by the emitters themselves, which the table holds (so their identities cannot be
+            reused by other objects meanwhile), and by the values it was built with.
+            """
+            emitters = list(scene.emitters())
+            key = (tuple(id(e) for e in emitters), self.config.area_samples, self.config.shading)
+            if self._table is None or self._table.key != key:
+                self._table = build_light_table(emitters, self.config.area_samples, self.config.shading == "physical")
+                self._table.key = key
+            return self._table
 
         @property
         def last_ray_count(self) -> int:
@@ -167,52 +87,42 @@ def define() -> type:
             return self.stats.rays
 
         def trace(self, scene: mi.Scene, ray: mi.Ray3f, seed: int = 0, ids=None, progress=None):
-            """Trace a batch of rays; returns a :class:`TraceResult` (radiance, alpha, AOVs, rays).
+            """Trace a batch of rays; returns a :class:`~.wavefront.TraceResult` (radiance, alpha, AOVs, rays).
 
             ``ids`` key each tree's random numbers (default: the lane index); ``progress(fraction)``,
             when given, is called after each depth of the tree.
             """
-            return self.wavefront.trace(scene, self.light_table(scene), ray, seed, ids, progress)
-
-        def _aov_values(self, result) -> list:
-            out = []
-            for name in self.aovs:
-                if name == "depth":
-                    out.append(result.depth)
-                elif name == "normal":
-                    out += [result.normal.x, result.normal.y, result.normal.z]
-                elif name == "albedo":
-                    out += [result.albedo.x, result.albedo.y, result.albedo.z]
-                elif name == "rays":
-                    out.append(mi.Float(result.rays))  # replaced by the exact per-pixel count after develop
-            return out
+            return self.wavefront.trace(scene, self.light_table(scene), scene_lobes(scene), ray, seed, ids, progress)
 
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True, progress=None):
             """Render the frame (Mitsuba's ``Integrator.render``, plus ``progress(fraction) -> stop?``).
 
-            Raises :class:`~whitted_plugin.integrators.frame.RenderCancelled` when ``progress``
-            returned true, after the pass that was running.
+            Raises :class:`~whitted_plugin.errors.RenderCancelled` when ``progress`` returned true,
+            after the pass that was running.
             """
             if isinstance(sensor, int):
                 sensor = scene.sensors()[sensor]
-            spp = spp or sensor.sampler().sample_count()
+            seed = seed_value(seed)
+            spp = int(spp) or sensor.sampler().sample_count()
             self.stats = FrameStats()
             with dr.suspend_grad():
                 def trace(rays, ids, on_depth):
-                    return self.trace(scene, mi.Ray3f(rays), int(seed), ids, on_depth)
+                    return self.trace(scene, mi.Ray3f(rays), seed, ids, on_depth)
 
-                image = render_frame(trace, self.aov_names(), self._aov_values, scene, sensor, int(seed), spp,
-                                     self.aa, progress, self.stats, develop)
+                image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
+                                     self.config.memory_budget, progress, develop, self.stats)
                 if evaluate:
                     dr.eval(image)
                 return image
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
-            result = self.trace(scene, mi.Ray3f(ray))
-            return result.L, result.valid, self._aov_values(result)
+            """One tree per lane, its random numbers keyed by the sampler (so a new sampler seed is a
+            new set of samples); depth is measured from the ray's origin."""
+            result = self.trace(scene, mi.Ray3f(ray), 0, sample_ids(sampler))
+            return result.L, result.valid, aov_values(self.config.aovs, result)
 
         def to_string(self):
-            return (f"WhittedIntegrator[max_depth={self.max_depth}, shading={self.shading}, "
-                    f"shadows={self.shadows}, area_samples={self.area_samples}, aovs={self.aovs}]")
+            return "WhittedIntegrator[" + ", ".join(f"{k}={v}" for k, v in settings.changed(self.config).items()) + "]"
 
+    WhittedIntegrator.__doc__ = _DOC_HEAD + settings.rst_table(indent="") + _DOC_TAIL
     return WhittedIntegrator

@@ -19,6 +19,10 @@ from dataclasses import dataclass
 import drjit as dr
 import mitsuba as mi
 
+from ..errors import RenderCancelled
+from .base import Pattern, budget_lanes
+from .random import hash_2d
+
 # trace(positions, ids) -> (radiance, rays cast) for continuous film positions
 TraceFn = Callable[..., tuple]
 
@@ -170,3 +174,75 @@ def _split(trace: TraceFn, cells: _Cells, refine: mi.Bool, last: bool, seed):
     children = _Cells(cx0, cy0, cs, corners, centre)
     dr.eval(children.x0, children.y0, children.s, children.centre, children.corners, spent)
     return children, spent
+
+
+class AdaptivePattern(Pattern):
+    """``adaptive``: Whitted's adaptive supersampling (see the module docstring), box filtered.
+
+    Each refinement level is one wavefront, cut into chunks that fit the memory budget; alpha and
+    the AOVs come from the pixel centres of level 0.
+    """
+
+    name = "adaptive"
+
+    def __init__(self, threshold: tuple[float, float, float], max_level: int):
+        self.threshold, self.max_level = tuple(threshold), max_level
+
+    def samples_per_pixel(self, spp: int) -> int:
+        return 2  # a pixel's centre and its share of the corner lattice, before any refinement
+
+    def lens_sample(self, ids: mi.UInt32, seed) -> mi.Point2f:
+        return hash_2d(ids, seed, dr.opaque(mi.UInt32, 0xFFFE), mi.UInt32(0))
+
+    def render(self, job, spp: int) -> None:
+        film = job.film
+        w, h = film.size
+        chunk = max(1024, budget_lanes(job.budget_mb))
+        seed = dr.opaque(mi.UInt32, job.seed)
+        first: list = []  # per-point [alpha, weight, AOVs...] of level 0 (corners, then centres)
+        level = [0]  # refinement levels traced so far
+        stats = job.stats
+        lens = job.sensor.needs_aperture_sample()
+
+        def trace_points(pos: mi.Point2f, ids: mi.UInt32):
+            """Trace film positions in chunks that fit the budget."""
+            n = dr.width(pos)
+            L = dr.zeros(mi.Color3f, n)
+            rays_out = dr.zeros(mi.UInt32, n)
+            level0 = not first
+            for start in range(0, n, chunk):
+                sel = dr.arange(mi.UInt32, min(chunk, n - start)) + start
+                ids_c = dr.gather(mi.UInt32, ids, sel)
+                L_c, result = job.trace(dr.gather(mi.Point2f, pos, sel), ids_c,
+                                        self.lens_sample(ids_c, seed) if lens else None, None)
+                dr.scatter(L, L_c, sel)
+                dr.scatter(rays_out, result.rays, sel)
+                if level0:
+                    extra = film.sample_values(None, result)
+                    if not first:
+                        first.extend(dr.zeros(mi.Float, n) for _ in extra)
+                    for target, v in zip(first, extra, strict=True):
+                        dr.scatter(target, v, sel)
+                    dr.eval(first)
+                dr.eval(L, rays_out)
+                stats.passes += 1
+            stats.primary += n
+            level[0] += 1
+            job.report(min(0.95, stats.primary / (4.0 * w * h)))
+            if job.stop_requested and level[0] <= self.max_level:  # stop between refinement levels
+                raise RenderCancelled(level[0], self.max_level + 1)
+            return L, rays_out
+
+        res = render_adaptive(trace_points, (w, h), tuple(film.offset), mi.ScalarColor3f(self.threshold),
+                              self.max_level, seed)
+        stats.refined, stats.samples = res.refined, stats.primary
+        # Alpha and AOVs come from the pixel centres, which level 0 traced after the corner lattice.
+        pixel = dr.arange(mi.UInt32, w * h)
+        centre = pixel + (w + 1) * (h + 1)
+        film.put_rows(0, h, [res.L.x, res.L.y, res.L.z] + [dr.gather(mi.Float, v, centre) for v in first])
+        film.set_rays(res.rays)
+        film.evaluate()
+        job.report(1.0)
+
+    def describe(self, spp: int) -> str:
+        return "adaptive"

@@ -1,0 +1,172 @@
+"""The patterns that place a fixed number of samples in every pixel: ``sampler``, ``grid``, ``jitter``.
+
+They share one render loop: the frame is split into bands of whole rows under the memory budget,
+each band is one wavefront, and a pixel's samples are consecutive lanes. ``sampler`` lets the
+scene's Mitsuba sampler place ``spp`` samples and splats them with the film's filter (a box filter
+sums them directly); ``grid`` puts ``n x n`` samples at cell centres; ``jitter`` moves each inside its
+cell, ``spp`` such grids. Grid and jitter are box filtered. Positions, and everything else random in
+the tree, are keyed by the sample's index in the whole image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+
+from .base import Band, Pattern, plan_bands
+from .random import hash_2d
+
+_JITTER_KEY = 0xFFFF  # the "depth" key of a jittered position's random numbers (no tree depth is this high)
+_LENS_KEY = 0xFFFE  # and of a lens position's
+
+
+@dataclass
+class Samples:
+    """One pass of samples: film positions, their pixel in the crop window, and global sample ids."""
+
+    pos: mi.Point2f  # continuous film coordinates, crop offset included
+    pixel: mi.UInt32  # index of the pixel (row-major within the crop window)
+    inside: mi.Bool  # false for samples in the filter's border outside the crop window
+    index: mi.UInt32  # sample id in the whole image: pixel * samples_per_pixel + k
+
+
+class BandedPattern(Pattern):
+    """A fixed number of samples per pixel, rendered in bands of rows (see the module docstring)."""
+
+    def border(self, film: mi.Film) -> int:
+        """Pixels of filter border around the crop window that are traced too (splatting filters only)."""
+        return 0
+
+    def offsets(self, k: mi.UInt32, index: mi.UInt32, sampler: mi.Sampler | None, seed) -> mi.Point2f:
+        """Where sample ``k`` of its pixel falls inside the pixel, in [0, 1)^2."""
+        raise NotImplementedError
+
+    def lens_sample(self, index: mi.UInt32, sampler: mi.Sampler | None, seed) -> mi.Point2f:
+        """The aperture position of each sample (for sensors with a lens)."""
+        return hash_2d(index, seed, dr.opaque(mi.UInt32, _LENS_KEY), mi.UInt32(0))
+
+    def band_samples(self, film: mi.Film, band: Band, spp: int, sampler: mi.Sampler | None, seed) -> Samples:
+        """The ``spp`` samples of every pixel in ``band`` (``spp`` here: camera samples per pixel)."""
+        w_s, h_s = film.crop_size()
+        b_s = self.border(film)
+        rows = band.y1 - band.y0
+        lane = dr.arange(mi.UInt32, (w_s + 2 * b_s) * rows * spp)
+        # Sizes and offsets as opaque values: a new resolution or band must not compile new kernels.
+        w, h, b, width = (dr.opaque(mi.Int32, v) for v in (w_s, h_s, b_s, w_s + 2 * b_s))
+        spp_o = dr.opaque(mi.UInt32, spp)
+        local = lane // spp_o
+        k = lane - local * spp_o
+        y = mi.Int32(local) // width + dr.opaque(mi.Int32, band.y0) - b
+        x = mi.Int32(local) % width - b
+        inside = (x >= 0) & (y >= 0) & (x < w) & (y < h)
+        pixel = mi.UInt32(dr.clip(y, 0, h - 1) * w + dr.clip(x, 0, w - 1))
+        index = pixel * spp_o + k
+        ox, oy = film.crop_offset()
+        base = mi.Point2f(mi.Float(x + dr.opaque(mi.Int32, ox)), mi.Float(y + dr.opaque(mi.Int32, oy)))
+        return Samples(base + self.offsets(k, index, sampler, seed), pixel, inside, index)
+
+    def prepare_sampler(self, sensor: mi.Sensor, seed: int, spp: int, lanes: int) -> mi.Sampler | None:
+        """The Mitsuba sampler a band draws from, or None when the pattern needs none."""
+        return None
+
+    def render(self, job, spp: int) -> None:
+        film = job.film
+        w, h = film.size
+        spp_px = self.samples_per_pixel(spp)
+        b = self.border(film.mi_film)
+        bands = plan_bands(h + 2 * b, w + 2 * b, spp_px, job.budget_mb, job.seed)
+        box = self.box_filtered(film.mi_film)
+        seed = dr.opaque(mi.UInt32, job.seed)
+        for i, band in enumerate(bands):
+            lanes = (w + 2 * b) * (band.y1 - band.y0) * spp_px
+            sampler = self.prepare_sampler(job.sensor, band.seed, spp_px, lanes)
+            samples = self.band_samples(film.mi_film, band, spp_px, sampler, seed)
+            lens = self.lens_sample(samples.index, sampler, seed) if job.sensor.needs_aperture_sample() else None
+            L, result = job.trace(samples.pos, samples.index, lens, lambda f, i=i: job.report((i + f) / len(bands)))
+            if box:
+                # One value per pixel (its samples are consecutive lanes): no atomics, a fixed sum order.
+                film.put_rows(band.y0, band.y1, [dr.block_sum(v, spp_px) / spp_px
+                                                 for v in film.sample_values(L, result)])
+            else:
+                film.splat(samples.pos, film.sample_values(L, result))
+            film.add_rays(result.rays, samples.pixel, samples.inside)
+            film.evaluate()
+            del samples, result, L, sampler
+            job.end_pass(i, len(bands), lanes)
+
+
+class SamplerPattern(BandedPattern):
+    """``sampler``: the scene's Mitsuba sampler places ``spp`` samples; the film's filter splats them."""
+
+    name = "sampler"
+    splittable = True
+
+    def samples_per_pixel(self, spp: int) -> int:
+        return spp
+
+    def border(self, film: mi.Film) -> int:
+        return film.rfilter().border_size() if film.sample_border() else 0
+
+    def box_filtered(self, film) -> bool:
+        return film.rfilter().is_box_filter()
+
+    def offsets(self, k, index, sampler, seed) -> mi.Point2f:
+        return sampler.next_2d()
+
+    def lens_sample(self, index, sampler, seed) -> mi.Point2f:
+        return sampler.next_2d()
+
+    def prepare_sampler(self, sensor: mi.Sensor, seed: int, spp: int, lanes: int) -> mi.Sampler:
+        """A clone of the sensor's sampler, seeded for a wavefront of ``lanes`` samples, ``spp`` per pixel."""
+        sampler = sensor.sampler().clone()
+        sampler.set_sample_count(spp)
+        sampler.set_samples_per_wavefront(spp)
+        if lanes >= 2**32:
+            raise ValueError(f"{lanes} samples exceed one wavefront (2^32)")
+        sampler.seed(seed, lanes)
+        return sampler
+
+    def describe(self, spp: int) -> str:
+        return f"{spp} samples"
+
+
+class GridPattern(BandedPattern):
+    """``grid``: ``n x n`` samples at the centres of the cells of each pixel (the call's spp is ignored)."""
+
+    name = "grid"
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def samples_per_pixel(self, spp: int) -> int:
+        return self.n * self.n
+
+    def cell(self, k: mi.UInt32) -> mi.Point2f:
+        n_o = dr.opaque(mi.UInt32, self.n)
+        c = k % (n_o * n_o)
+        return mi.Point2f(mi.Float(c % n_o), mi.Float(c // n_o))
+
+    def offsets(self, k, index, sampler, seed) -> mi.Point2f:
+        return (self.cell(k) + 0.5) / mi.Float(dr.opaque(mi.UInt32, self.n))
+
+    def describe(self, spp: int) -> str:
+        return f"{self.n}x{self.n} grid"
+
+
+class JitterPattern(GridPattern):
+    """``jitter``: ``spp`` grids of ``n x n`` cells, each sample at a random place inside its cell."""
+
+    name = "jitter"
+    splittable = True
+
+    def samples_per_pixel(self, spp: int) -> int:
+        return self.n * self.n * spp
+
+    def offsets(self, k, index, sampler, seed) -> mi.Point2f:
+        u = hash_2d(index, seed, dr.opaque(mi.UInt32, _JITTER_KEY), mi.UInt32(0))
+        return (self.cell(k) + u) / mi.Float(dr.opaque(mi.UInt32, self.n))
+
+    def describe(self, spp: int) -> str:
+        return f"{spp} jittered {self.n}x{self.n} grids"
