@@ -60,6 +60,7 @@ class Setting:
     soft_max: float | None = None
     usd: bool = True
     item: str = "name"  # what one entry of a list setting is called in messages
+    blender_from: str = ""  # where the add-on derives the value from, when it has no property of its own
 
     @property
     def usd_name(self) -> str:
@@ -255,15 +256,16 @@ SETTINGS: tuple[Setting, ...] = (
             "Any of `depth` (camera-to-first-hit distance along the eye ray, 0 on a miss), `normal` "
             "(world-space shading normal), `albedo` (diffuse reflectance), `rays` (rays cast for the "
             "pixel, all samples and shadow rays included).",
-            choices=AOVS, cli="--aov", metavar="LIST", item="AOV"),
+            choices=AOVS, cli="--aov", metavar="LIST", item="AOV", blender_from="the view layer's passes"),
     Setting("aa", "choice", "sampler", "Antialiasing: where the samples of a pixel go.",
             "`sampler`: the scene's sampler, `spp` samples, the film's filter; `grid`: `aa_grid`² samples "
             "at cell centres (`spp` ignored); `jitter`: the same cells, each sample placed randomly "
             "inside, `spp` such grids; `adaptive`: Whitted's, pixel corners and centres first, "
             "subdivision where they differ. Grid, jitter and adaptive are box filtered.",
-            choices=AA_MODES, cli="--aa"),
+            choices=AA_MODES, cli="--aa", blender_from="Antialiasing"),
     Setting("aa_grid", "int", 3, "Cells per side for the grid and jitter patterns.",
-            "The seed's 3 x 3 and 4 x 4.", minimum=1, cli="--aa-grid", metavar="N"),
+            "The seed's 3 x 3 and 4 x 4.", minimum=1, cli="--aa-grid", metavar="N",
+            blender_from="Samples and Jitter Cells"),
     Setting("aa_threshold", "rgb", (0.25, 0.2, 0.4),
             "Adaptive: per-channel contrast (max − min)/(max + min) that triggers subdivision.",
             "Rayshade's values; a negative threshold refines every cell down to `aa_max_level`.",
@@ -386,12 +388,16 @@ def to_usd(setting: Setting, value: Any) -> Any:
 
 
 def markdown_table(settings: Iterable[Setting] = SETTINGS) -> str:
-    """The README's parameter table."""
-    rows = ["| parameter | type | default | range | meaning |", "|---|---|---|---|---|"]
+    """The README's parameter table (every setting is also the USD attribute ``whitted:NAME``)."""
+    rows = ["| parameter | type | default | range | `whitted render` | Blender | meaning |",
+            "|---|---|---|---|---|---|---|"]
     for s in settings:
         meaning = f"{s.doc} {s.details}".strip().replace("|", "\\|")
         rng = s.range_text().replace("|", "\\|")
-        rows.append(f"| `{s.name}` | {_README_TYPE[s.kind]} | `{s.to_text(s.default)}` | {rng} | {meaning} |")
+        cli = f"`{s.cli}`" if s.cli else ""
+        blender = s.blender or f"from {s.blender_from}"
+        rows.append(f"| `{s.name}` | {_README_TYPE[s.kind]} | `{s.to_text(s.default)}` | {rng} | {cli} | {blender} "
+                    f"| {meaning} |")
     return "\n".join(rows) + "\n"
 
 

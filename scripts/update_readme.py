@@ -1,0 +1,50 @@
+"""Rewrite the README's generated parameter table from ``whitted_plugin/settings.py``.
+
+    .venv/bin/python scripts/update_readme.py [--check]
+
+The table sits between the markers of :data:`whitted_plugin.settings.README_BEGIN` and
+``README_END``; ``--check`` exits 1 (and changes nothing) when the README's copy is stale.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from whitted_plugin import settings  # noqa: E402  (the repository's copy, not an installed one)
+
+README = ROOT / "README.md"
+
+
+def updated(text: str) -> str:
+    pattern = re.compile(re.escape(settings.README_BEGIN) + ".*?" + re.escape(settings.README_END), re.S)
+    if not pattern.search(text):
+        raise SystemExit(f"update_readme: {README} has no generated settings table (markers missing)")
+    return pattern.sub(lambda _: settings.readme_section(), text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="exit 1 if the README's table is not the generated one")
+    args = ap.parse_args(argv)
+    text = README.read_text()
+    new = updated(text)
+    if args.check:
+        if new != text:
+            print("update_readme: README.md's settings table is stale; run scripts/update_readme.py", file=sys.stderr)
+            return 1
+        return 0
+    if new != text:
+        tmp = README.with_suffix(".md.tmp")
+        tmp.write_text(new)
+        tmp.replace(README)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
