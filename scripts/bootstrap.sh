@@ -32,7 +32,7 @@ done
 
 # 3. The virtual environment and the pinned packages, redone only when the pins change.
 stamp=.venv/.bootstrap-stamp
-want=$(cat requirements.lock pyproject.toml | sha256sum | cut -d' ' -f1)
+want=$(cat requirements.lock pyproject.toml setup.py | sha256sum | cut -d' ' -f1)
 if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
     [ -x .venv/bin/python ] || { log "creating .venv with $py"; "$py" -m venv .venv; }
     log "installing pinned packages (requirements.lock)"

@@ -16,6 +16,16 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("whitted_plugin", "validation", "blender_addon")
+# Installed names of folders that install under another name (setup.py): the graph uses the folder's.
+ALIASES = {"whitted_plugin.validation": "validation"}
+
+
+def canonical(dotted: str) -> str:
+    """``whitted_plugin.validation.cases`` -> ``validation.cases``; other names unchanged."""
+    for installed, folder in ALIASES.items():
+        if dotted == installed or dotted.startswith(installed + "."):
+            return folder + dotted[len(installed):]
+    return dotted
 
 
 def modules(root: Path = ROOT) -> dict[str, Path]:
@@ -45,7 +55,7 @@ def edges(root: Path = ROOT) -> dict[str, set[str]]:
     graph: dict[str, set[str]] = {m: set() for m in mods}
 
     def target(dotted: str) -> str | None:
-        parts = dotted.split(".")
+        parts = canonical(dotted).split(".")
         for k in range(len(parts), 0, -1):
             cand = ".".join(parts[:k])
             if cand in mods:

@@ -1,8 +1,8 @@
 """Rendering for the validation cases: the renderer under test and Mitsuba's reference integrators.
 
 Everything that touches Mitsuba lives here, so the references stay free of it. Large renders are
-split into passes of at most :data:`MAX_LANES` samples (one wavefront each, REFERENCES section 3)
-and their moments combined.
+split into passes of at most :data:`MAX_LANES` samples (one wavefront each: docs/mitsuba.md,
+'Memory: one wavefront') and their moments combined.
 """
 
 from __future__ import annotations
@@ -14,80 +14,18 @@ import mitsuba as mi
 import numpy as np
 
 import whitted_plugin
+from whitted_plugin import reference
+from whitted_plugin.reference import with_integrator
 
 MAX_LANES = 1 << 22  # samples per wavefront: 4M lanes keep each float array at 16 MiB
-NOSAMPLE = "whitted_validation_nosample"
-_defined: dict[str, type] = {}
+NOSAMPLE = reference.NAME  # the Whitted-transport wrapper of whitted_plugin.reference
 
 
 def ensure_variant() -> str:
-    """The CPU/GPU variant the plugins are registered for, and the validation BSDF registered too."""
+    """The CPU/GPU variant the plugins are registered for, and the Whitted-transport wrapper registered too."""
     variant = mi.variant() or whitted_plugin.set_variant()
-    whitted_plugin.register()
-    if variant not in _defined:
-        _defined[variant] = _define_nosample()
-        cls = _defined[variant]
-        mi.register_bsdf(NOSAMPLE, lambda props: cls(props))
+    reference.register()
     return variant
-
-
-def _define_nosample() -> type:
-    class DeltaOnly(mi.BSDF):
-        """Wraps a BSDF so that Mitsuba's ``path`` computes Whitted's transport (REFERENCES section 2).
-
-        ``eval`` is the wrapped BSDF's (light sampling still lights the smooth lobes), ``sample``
-        only ever returns the wrapped BSDF's delta lobes (the mirror and refraction chains; weight 0
-        when it has none), and ``pdf`` is 0: a smooth lobe is never sampled, so emitter samples must
-        get the full MIS weight. (With delta lights only, the pdf is never read.)
-        """
-
-        def __init__(self, props: mi.Properties):
-            super().__init__(props)
-            self.nested = props["nested"]
-            self.m_flags = self.nested.flags()
-            self.m_components = [self.nested.flags(i) for i in range(self.nested.component_count())]
-            self.delta = mi.has_flag(self.m_flags, mi.BSDFFlags.Delta)
-
-        def sample(self, ctx, si, sample1, sample2, active=True):
-            if not self.delta:
-                return dr.zeros(mi.BSDFSample3f), mi.Color3f(0.0)
-            sub = mi.BSDFContext(ctx.mode, ctx.type_mask & +mi.BSDFFlags.Delta, ctx.component)
-            bs, w = self.nested.sample(sub, si, sample1, sample2, active)
-            ok = active & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
-            return bs, dr.select(ok, w, 0.0)
-
-        def eval(self, ctx, si, wo, active=True):
-            return self.nested.eval(ctx, si, wo, active)
-
-        def pdf(self, ctx, si, wo, active=True):
-            return mi.Float(0.0)
-
-        def eval_pdf(self, ctx, si, wo, active=True):
-            return self.nested.eval(ctx, si, wo, active), mi.Float(0.0)
-
-        def eval_diffuse_reflectance(self, si, active=True):
-            return self.nested.eval_diffuse_reflectance(si, active)
-
-        def to_string(self):
-            return f"DeltaOnly[{self.nested}]"
-
-    return DeltaOnly
-
-
-def whittedize(scene: dict) -> dict:
-    """The scene with every shape's BSDF wrapped in :data:`NOSAMPLE` (for ``path`` = Whitted)."""
-    out = {}
-    for key, value in scene.items():
-        if isinstance(value, dict) and "bsdf" in value:
-            value = dict(value, bsdf={"type": NOSAMPLE, "nested": mi.load_dict(value["bsdf"])})
-        out[key] = value
-    return out
-
-
-def with_integrator(scene: dict, integrator: dict) -> dict:
-    out = dict(scene)
-    out["integrator"] = integrator
-    return out
 
 
 @dataclass

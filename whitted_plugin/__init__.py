@@ -1,31 +1,33 @@
 """A deterministic Whitted ray tracer as Mitsuba 3 plugins.
 
-``import whitted_plugin`` registers the ``whitted`` integrator and BSDF for the active Mitsuba
-variant. When no variant is set it picks ``cuda_ad_rgb`` on a usable NVIDIA GPU, else
-``llvm_ad_rgb`` (after pointing Dr.Jit at a libLLVM >= 16). After ``mi.set_variant(...)`` call
-:func:`register` again.
+``import whitted_plugin`` registers the ``whitted`` integrator and the ``whitted_bsdf`` BSDF for
+the active Mitsuba variant, and does nothing else. When no variant is set it asks Dr.Jit which
+backend it has (:mod:`whitted_plugin.backend`) and sets ``cuda_ad_rgb`` on a CUDA device, else
+``llvm_ad_rgb``; where neither can run (no libLLVM >= 16, no GPU) the import raises
+:class:`~whitted_plugin.backend.BackendError` with what to install. After ``mi.set_variant(...)``
+call :func:`register` again, or use :func:`set_variant`.
 """
 
 from __future__ import annotations
 
+import mitsuba as mi
+
 from . import backend
 from .errors import RenderCancelled
+from .registry import check_variant, register
 
 __version__ = "0.1.0"
 
-_report = backend.probe()
-backend.configure_llvm(_report)
-
-import mitsuba as mi  # noqa: E402  (Dr.Jit must see DRJIT_LIBLLVM_PATH before it loads)
-
-from .registry import register  # noqa: E402
-
 
 def set_variant(variant: str | None = None) -> str:
-    """Activate ``variant`` (default: the best one for this machine) and register the plugins."""
-    variant = variant or backend.default_variant(_report)
-    if variant.startswith("llvm") and not _report.llvm:
-        raise backend.BackendError(backend.no_backend_message(_report))
+    """Activate ``variant`` (default: the best one Dr.Jit has here) and register the plugins.
+
+    The variant is checked before Mitsuba switches to it, so a refused one leaves the active
+    variant as it was.
+    """
+    variant = variant or backend.default_variant()
+    check_variant(variant)
+    backend.require(variant)
     if mi.variant() != variant:
         mi.set_variant(variant)
     register()

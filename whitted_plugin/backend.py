@@ -1,28 +1,44 @@
-"""Which Dr.Jit backends work on this machine, and which Mitsuba variant to use by default.
+"""Which Dr.Jit backend can run here, asked of Dr.Jit itself, and which Mitsuba variant to use.
 
-Dr.Jit 1.5's LLVM backend needs libLLVM 16 or newer: with Debian 12's default 14 or 15 the
-first kernel aborts the whole process (``LLVM ERROR: Cannot select ... fminimum``), and Dr.Jit's
-own version check accepts 15. So the library is chosen here, before Dr.Jit is imported, and a
-missing one becomes a clear error instead of an abort.
+Dr.Jit finds libLLVM on its own: the file ``DRJIT_LIBLLVM_PATH`` names if it is set (and nothing
+else), else ``libLLVM.so`` on the loader's path, else the newest of
+``/usr/lib/{x86_64-linux-gnu,aarch64-linux-gnu,wsl/lib}/libLLVM*.so.*`` (ordered by version
+number, real files before symbolic links). So on Debian 12 with ``libllvm19`` beside the default
+14 and 15 it loads 19; nothing here points it anywhere.
+
+What Dr.Jit does not check is the version its LLVM backend really needs: it accepts LLVM 15 (it
+refuses 14), but with 15 the first kernel aborts the whole process (``LLVM ERROR: Cannot select
+... fminimum``). So after Dr.Jit has loaded its library the version is read back
+(``drjit.detail.llvm_version()``) and an LLVM older than :data:`MIN_LLVM` is refused with what to
+install, a :class:`BackendError` instead of an abort.
+
+Nothing here starts a process or changes the environment, and at load time this module imports
+only the standard library, so the Blender add-on can load this file on its own, without the
+package (whose import chooses a variant).
 """
 
 from __future__ import annotations
 
-import ctypes.util
-import glob
 import os
 import re
-import shutil
-import subprocess
 from dataclasses import dataclass
 
 MIN_LLVM = 16
 LLVM_HINT = "install libLLVM 16 or newer, e.g. `apt-get install libllvm19` on Debian 12"
 
 
+class BackendError(RuntimeError):
+    """No Dr.Jit backend can run the chosen variant; the message says what to install."""
+
+
 @dataclass(frozen=True)
 class BackendReport:
-    """What was found: the libLLVM used by Dr.Jit, its major version, and whether CUDA is usable."""
+    """What Dr.Jit found: the libLLVM it loaded and its major version, and whether CUDA is usable.
+
+    ``llvm_version`` is None when Dr.Jit has no LLVM backend at all (no libLLVM it could load, or
+    one older than 15, which it refuses itself); ``llvm_path`` is None where the loaded file cannot
+    be told (outside Linux).
+    """
 
     llvm_path: str | None
     llvm_version: int | None
@@ -33,60 +49,53 @@ class BackendReport:
         return self.llvm_version is not None and self.llvm_version >= MIN_LLVM
 
 
-def _llvm_major(path: str) -> int | None:
-    """Major version from a library name: libLLVM-15.so.1, libLLVM.so.19.1, libLLVM-14.0.6.so.1."""
-    m = re.search(r"libLLVM(?:-|\.so\.)(\d+)", os.path.basename(path))
-    return int(m.group(1)) if m else None
+def _loaded_libllvm(major: int) -> str | None:
+    """The libLLVM file mapped into this process (Linux: from /proc/self/maps), the one of ``major``
+    first where a host application has loaded another."""
+    paths = set()
+    try:
+        with open("/proc/self/maps") as f:
+            for line in f:
+                fields = line.split(None, 5)
+                if len(fields) == 6 and os.path.basename(fields[5].strip()).startswith("libLLVM"):
+                    paths.add(fields[5].strip())
+    except OSError:
+        return None
+    paths = sorted(paths)
+    for p in paths:
+        if re.search(rf"libLLVM(?:-|\.so\.){major}\b", os.path.basename(p)):
+            return p
+    return paths[0] if paths else None
 
 
-def find_libllvm() -> tuple[str | None, int | None]:
-    """The newest libLLVM shared library on the system (or the one DRJIT_LIBLLVM_PATH names)."""
-    forced = os.environ.get("DRJIT_LIBLLVM_PATH")
-    if forced:
-        # The user's choice is trusted when its name does not tell the version.
-        return forced, _llvm_major(os.path.realpath(forced)) or _llvm_major(forced) or MIN_LLVM
-    dirs = ["/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib",
-            "/usr/local/lib", *glob.glob("/usr/lib/llvm-*/lib")]
-    found: dict[str, int] = {}
-    for d in dirs:
-        for path in glob.glob(os.path.join(d, "libLLVM*.so*")):
-            v = _llvm_major(path)
-            if v is not None:
-                found[os.path.realpath(path)] = v
-    if not found:
-        return None, None
-    path = max(found, key=lambda p: (found[p], len(p)))
-    return path, found[path]
+def llvm_version() -> int | None:
+    """Major version of the libLLVM Dr.Jit loaded; None when its LLVM backend is unavailable."""
+    import drjit as dr
+    from drjit import detail
+
+    if not dr.has_backend(dr.JitBackend.LLVM):
+        return None
+    major = int(detail.llvm_version()[0])
+    return major if major > 0 else None
 
 
 def cuda_usable() -> bool:
-    """True when an NVIDIA driver answers (libcuda loads and nvidia-smi lists a GPU)."""
-    if ctypes.util.find_library("cuda") is None and not glob.glob("/usr/lib/*/libcuda.so*"):
-        return False
-    smi = shutil.which("nvidia-smi")
-    if smi is None:
-        return True
-    try:
-        out = subprocess.run([smi, "-L"], capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return out.returncode == 0 and "GPU" in out.stdout
+    """Whether Dr.Jit has a CUDA device."""
+    import drjit as dr
+
+    return bool(dr.has_backend(dr.JitBackend.CUDA))
 
 
 def probe() -> BackendReport:
-    """Detect the backends without importing Dr.Jit."""
-    path, version = find_libllvm()
+    """Ask Dr.Jit which backends it has (this loads Dr.Jit, and its libLLVM, but compiles nothing)."""
+    version = llvm_version()
+    path = _loaded_libllvm(version) if version is not None else None
     return BackendReport(path, version, cuda_usable())
 
 
-def configure_llvm(report: BackendReport) -> None:
-    """Point Dr.Jit at a good libLLVM before it loads (it would otherwise take whatever it finds)."""
-    if report.llvm and "DRJIT_LIBLLVM_PATH" not in os.environ:
-        os.environ["DRJIT_LIBLLVM_PATH"] = report.llvm_path  # type: ignore[assignment]
-
-
-def default_variant(report: BackendReport) -> str:
-    """``cuda_ad_rgb`` on a usable NVIDIA GPU, else ``llvm_ad_rgb``."""
+def default_variant(report: BackendReport | None = None) -> str:
+    """``cuda_ad_rgb`` where Dr.Jit has a CUDA device, else ``llvm_ad_rgb`` (libLLVM >= 16)."""
+    report = report or probe()
     if report.cuda:
         return "cuda_ad_rgb"
     if report.llvm:
@@ -94,14 +103,35 @@ def default_variant(report: BackendReport) -> str:
     raise BackendError(no_backend_message(report))
 
 
+def require(variant: str, report: BackendReport | None = None) -> None:
+    """Raise :class:`BackendError` unless the backend of ``variant`` can run its kernels."""
+    if variant.startswith("llvm_"):
+        if report is None:  # (no CUDA query: it would initialise a GPU the variant does not use)
+            version = llvm_version()
+            report = BackendReport(None if version is None else _loaded_libllvm(version), version, False)
+        if not report.llvm:
+            raise BackendError(llvm_message(report))
+    elif variant.startswith("cuda_") and not (report.cuda if report is not None else cuda_usable()):
+        raise BackendError(f"the Mitsuba variant '{variant}' needs a CUDA device, and Dr.Jit finds none "
+                           "(an NVIDIA GPU with its driver); use an llvm_ad_* variant")
+
+
+def _llvm_found(report: BackendReport) -> str:
+    if report.llvm_version is not None:
+        where = f" ({report.llvm_path})" if report.llvm_path else ""
+        return f"only libLLVM {report.llvm_version} was found{where}"
+    forced = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if forced:
+        return f"Dr.Jit cannot load the libLLVM that DRJIT_LIBLLVM_PATH names ({forced})"
+    return "no libLLVM was found"
+
+
+def llvm_message(report: BackendReport) -> str:
+    """Why Dr.Jit's CPU backend cannot run, and what to install."""
+    return f"Dr.Jit's CPU backend cannot run: {_llvm_found(report)}. It needs libLLVM >= {MIN_LLVM}: {LLVM_HINT}."
+
+
 def no_backend_message(report: BackendReport) -> str:
-    if report.llvm_version is None:
-        found = "no libLLVM was found"
-    else:
-        found = f"only libLLVM {report.llvm_version} was found ({report.llvm_path})"
-    return (f"No usable Dr.Jit backend: {found}, and no NVIDIA GPU is usable. "
+    """Neither backend can run: why, and what to install."""
+    return (f"No usable Dr.Jit backend: {_llvm_found(report)}, and no NVIDIA GPU is usable. "
             f"Dr.Jit's CPU backend needs libLLVM >= {MIN_LLVM}: {LLVM_HINT}.")
-
-
-class BackendError(RuntimeError):
-    """No Dr.Jit backend can run on this machine; the message says what to install."""

@@ -7,20 +7,18 @@ USD files go through :mod:`whitted_plugin.usd` when it is available.
 
 from __future__ import annotations
 
+import contextlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import mitsuba as mi
 
+from .errors import SceneError
 from .registry import INTEGRATOR_NAME
 
 XML_SUFFIXES = (".xml",)
 USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
-
-
-class SceneError(ValueError):
-    """A scene cannot be loaded; the message names the file (and the element, where known)."""
 
 
 @dataclass
@@ -93,12 +91,30 @@ def load_scene(path: str | Path, options: LoadOptions | None = None) -> mi.Scene
         raise SceneError(f"cannot read scene '{path}': unknown scene type '{suffix}' "
                          f"(use {', '.join(XML_SUFFIXES + USD_SUFFIXES)})")
     text = _edit_xml(path, options)
+    with scene_folder_on_resolver(path.resolve().parent):
+        try:
+            return mi.load_string(text)
+        except RuntimeError as e:
+            raise SceneError(f"cannot load '{path}': {_first_line(e)}") from None
+
+
+@contextlib.contextmanager
+def scene_folder_on_resolver(folder: str | Path):
+    """Put ``folder`` first on Mitsuba's file resolver while the block runs, then restore the resolver.
+
+    The resolver is global: a folder left on it would let a later scene resolve a file that is
+    missing beside it from an earlier scene's folder. Afterwards it holds exactly the paths it held
+    before, in the same order (the same object, edited in place, so references to it stay valid).
+    """
     resolver = mi.file_resolver()
-    resolver.prepend(str(path.resolve().parent))
+    saved = list(resolver)
+    resolver.prepend(str(folder))
     try:
-        return mi.load_string(text)
-    except RuntimeError as e:
-        raise SceneError(f"cannot load '{path}': {_first_line(e)}") from None
+        yield resolver
+    finally:
+        resolver.clear()
+        for entry in saved:
+            resolver.append(entry)
 
 
 def _load_usd(path: Path, options: LoadOptions) -> mi.Scene:

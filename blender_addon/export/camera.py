@@ -1,9 +1,9 @@
 """The scene camera to ``UsdGeom.Camera``, with the render's aspect, sensor fit and shift.
 
-USD's focal length and apertures are in tenths of a scene unit (REFERENCES 4), so a 50 mm lens is
-0.5 on a stage in metres, as Blender's own exporter writes it. The apertures are those of the
-frame actually rendered: Blender fits its sensor width to the larger side of the frame (``AUTO``)
-or to the side the camera names, and its shift is a fraction of that side. Scale is taken out of
+USD's focal length and apertures are in tenths of a scene unit (docs/usd.md, 'Cameras'), so a
+50 mm lens is 0.5 on a stage in metres, as Blender's own exporter writes it. The apertures are
+those of the frame actually rendered: Blender fits its sensor width to the larger side of the frame
+(``AUTO``) or to the side the camera names, and its shift is a fraction of that side. Scale is taken out of
 the transform (USD cameras and Mitsuba sensors take none).
 """
 

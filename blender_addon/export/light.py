@@ -1,6 +1,8 @@
-"""Blender lights to UsdLux, in the units of the UsdLux clarification proposal (REFERENCES 4).
+"""Blender lights to UsdLux, in the units of the UsdLux clarification proposal (docs/usd.md,
+'Light units').
 
-Cycles' units (REFERENCES 7) and what the proposal makes of them, on a stage in metres:
+Cycles' units (docs/cycles.md, 'Light units') and what the proposal makes of them, on a stage in
+metres:
 
 =========  =====================================  ==================================================
 Blender    Cycles                                 written

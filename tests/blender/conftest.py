@@ -57,6 +57,9 @@ def main_job(addon_zip, tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="session")
 def no_backend_job(addon_zip, tmp_path_factory) -> dict:
-    """The same add-on on a machine whose only libLLVM is too old for Dr.Jit, and no GPU."""
-    return run_job("prefs", tmp_path_factory.mktemp("prefs"), addon_zip,
-                   env={"DRJIT_LIBLLVM_PATH": "/nonexistent/libLLVM-15.so"})
+    """The same add-on on a machine whose only libLLVM is too old for Dr.Jit (15: Dr.Jit loads it, and its
+    first kernel would abort the process), and no GPU."""
+    old = Path("/usr/lib/x86_64-linux-gnu/libLLVM-15.so.1")
+    if not old.is_file():
+        pytest.skip(f"{old} (Debian 12's default libLLVM) is not installed here")
+    return run_job("prefs", tmp_path_factory.mktemp("prefs"), addon_zip, env={"DRJIT_LIBLLVM_PATH": str(old)})

@@ -9,12 +9,12 @@ import numpy as np
 
 
 def register_no_sample_bsdf() -> str:
-    """The validation suite's BSDF wrapper that leaves Mitsuba's ``path`` with Whitted's transport
-    (REFERENCES section 2): registered for the active variant, its plugin name returned."""
-    from validation.render import NOSAMPLE, ensure_variant
+    """The BSDF wrapper that leaves Mitsuba's ``path`` with Whitted's transport
+    (:mod:`whitted_plugin.reference`; docs/mitsuba.md, 'The Whitted-transport wrapper'): registered
+    for the active variant, its plugin name returned."""
+    from whitted_plugin import reference
 
-    ensure_variant()
-    return NOSAMPLE
+    return reference.register()
 
 
 def glass_mirror_scene(integrator: dict, *, wrap_floor: bool, res: int = 48, drop=()) -> mi.Scene:

@@ -4,8 +4,8 @@
   fixed: with samples at the strata centres both integrators see the same rays and must agree to
   float32 rounding.
 * ``path`` on Whitted-equivalent scenes: every BSDF is wrapped so that ``path`` samples only its
-  delta lobes (:func:`validation.render.whittedize`), which leaves Mitsuba's integrator computing
-  exactly Whitted's transport. The two images must agree within noise, judged per pixel by the
+  delta lobes (:func:`whitted_plugin.reference.whittedize`), which leaves Mitsuba's integrator
+  computing exactly Whitted's transport. The two images must agree within noise, judged per pixel by the
   Z-test of Mitsuba's render tests (moments from the ``moment`` integrator, two-sided p-values,
   alpha 0.01 with Sidak's correction over all pixel-channels), and in the mean.
 * Plain ``path`` on the same scene is shown beside it: the difference is Whitted's approximation
@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import mitsuba as mi
 import numpy as np
+
+from whitted_plugin.reference import whitted_bsdf_scene as scene_whitted_bsdf
+from whitted_plugin.reference import whittedize
 
 from .. import references as ref
 from .. import render as R
@@ -97,35 +100,12 @@ def scene_mitsuba_bsdfs(width: int) -> dict:
     return s
 
 
-def scene_whitted_bsdf(width: int) -> dict:
-    s = _base(width, {"type": "independent"})
-    s.update(
-        floor=R.plane_y0(6.0, {"type": "whitted_bsdf", "diffuse_reflectance": R.rgb([0.55, 0.55, 0.5]),
-                               "exponent": 20.0}),
-        constant=dict(type="sphere", center=[0.9, 0.8, 0.4], radius=0.8,
-                      bsdf={"type": "whitted_bsdf", "diffuse_reflectance": R.rgb([0.1, 0.1, 0.1]),
-                            "specular_reflectance": R.rgb([0.2, 0.2, 0.2]), "reflectivity": 0.3,
-                            "transmittance": 0.6, "eta": 1.5, "fresnel": False}),
-        fresnel=dict(type="sphere", center=[-0.9, 0.6, -0.4], radius=0.6,
-                     bsdf={"type": "whitted_bsdf", "diffuse_reflectance": 0.0, "specular_reflectance": 0.0,
-                           "reflectivity": 1.0, "transmittance": 1.0, "eta": 1.33, "fresnel": True}),
-        mirror=dict(type="sphere", center=[-0.2, 0.35, 1.6], radius=0.35,
-                    bsdf={"type": "whitted_bsdf", "diffuse_reflectance": R.rgb([0.3, 0.05, 0.05]),
-                          "reflectivity": 0.7}),
-        lamp={"type": "point", "position": [1.0, 4.0, -1.5], "intensity": R.rgb([18, 18, 18])},
-        spot={"type": "spot", "to_world": R.transform(np.asarray(
-            mi.ScalarTransform4f().look_at([-2.5, 3.5, -2.0], [-0.5, 0.0, 0.5], [0, 1, 0]).matrix)),
-            "intensity": R.rgb([30, 26, 22]), "cutoff_angle": 35.0},
-    )
-    return s
-
-
 def against_path(scene_fn, max_depth: int = 6):
     def run(q: Quality) -> Outcome:
         scene = scene_fn(q.res)
         path = {"type": "path", "max_depth": max_depth + 1, "rr_depth": 10 * (max_depth + 1)}
         w = R.render_moments(scene, {"type": "whitted", "max_depth": max_depth}, q.spp_test, seed=0)
-        p = R.render_moments(R.whittedize(scene), path, q.spp_ref, seed=1)
+        p = R.render_moments(whittedize(scene), path, q.spp_ref, seed=1)
         plain = R.render_moments(scene, path, q.spp_ref, seed=2)
         zt = z_test(w.mean, w.var, w.spp, p.mean, p.var, p.spp, alpha=ALPHA)
         bias = signed_mean_relative_error(w.mean, p.mean)

@@ -2,9 +2,9 @@
 
 The scene is built with ``bpy``: a floor and three spheres with Principled materials (diffuse,
 metal at roughness 0, glass at roughness 0), lit by a point, a sun, a spot and an area light.
-Cycles renders it with the Whitted-comparable settings of REFERENCES section 7 (no diffuse
-bounces, no caustics, box filter of one pixel, Standard view transform, hard lights); the add-on's
-engine (``WHITTED``) renders the same file. Checks:
+Cycles renders it with the Whitted-comparable settings of docs/cycles.md, 'Whitted-comparable
+settings' (no diffuse bounces, no caustics, box filter of one pixel, Standard view transform, hard
+lights); the add-on's engine (``WHITTED``) renders the same file. Checks:
 
 * the Depth pass (Cycles: planar camera-space Z) against the add-on's depth, both at pixel
   centres of the same camera: the camera and the geometry agree;

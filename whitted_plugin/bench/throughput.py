@@ -18,8 +18,8 @@ def measure(resolution: int, spp: int, repeats: int, limit: dict) -> dict:
     rays_per_s = stats.rays / timing.best  # best run, as the limit's
     limit_rate = limit["ray_intersect"]["rays_per_s"]
     return {
-        "resolution": [resolution, resolution], "spp": spp, "aa": integrator.aa.mode,
-        "max_depth": integrator.max_depth, **timing.to_dict(),
+        "resolution": [resolution, resolution], "spp": spp, "aa": integrator.pattern.name,
+        "max_depth": integrator.config.max_depth, **timing.to_dict(),
         "rays": stats.rays, "primary": stats.primary, "passes": stats.passes,
         "rays_per_primary": stats.rays / stats.primary,
         "rays_per_s": rays_per_s, "rays_per_s_median": stats.rays / timing.median,

@@ -1,10 +1,11 @@
 """Item 3: ``whitted`` against Mitsuba's ``path`` on the validation's Whitted-equivalent scene.
 
-The scene is ``validation.cases.against_mitsuba.scene_whitted_bsdf`` (whitted_bsdf surfaces with
-constant and Fresnel weights, a mirror, a Blinn-Phong floor, a point and a spot light). ``path``
-renders it with every BSDF wrapped so that only delta lobes are sampled
-(``validation.render.whittedize``), which makes it compute exactly Whitted's transport, with
-max_depth + 1 and no Russian roulette, as the validation does.
+The scene is :func:`whitted_plugin.reference.whitted_bsdf_scene`, the one the validation's
+``mitsuba_path_whitted_bsdf`` case uses (whitted_bsdf surfaces with constant and Fresnel weights, a
+mirror, a Blinn-Phong floor, a point and a spot light). ``path`` renders it with every BSDF wrapped
+so that only delta lobes are sampled (:func:`whitted_plugin.reference.whittedize`), which makes it
+compute exactly Whitted's transport, with max_depth + 1 and no Russian roulette, as the validation
+does.
 
 The exact reference is ``whitted`` on a 16 x 16 grid of samples per pixel (box filter, as the
 scene's film): its only approximation is the pixel integral, the same for both integrators.
@@ -24,6 +25,7 @@ import math
 import mitsuba as mi
 import numpy as np
 
+from .. import reference
 from .common import Timing, render, rgb, rmse, time_runs
 
 WHITTED_DEPTH = 6
@@ -37,13 +39,10 @@ CONFIGS = (
 
 def scenes(res: int):
     """The Whitted-equivalent scene dictionary, its path version (delta lobes only) and ``with_integrator``."""
-    from validation import render as R
-    from validation.cases.against_mitsuba import scene_whitted_bsdf
-
-    R.ensure_variant()
-    base = scene_whitted_bsdf(res)
+    reference.register()
+    base = reference.whitted_bsdf_scene(res)
     path = {"type": "path", "max_depth": WHITTED_DEPTH + 1, "rr_depth": 10 * (WHITTED_DEPTH + 1)}
-    return base, R.with_integrator(R.whittedize(base), path), R.with_integrator
+    return base, reference.with_integrator(reference.whittedize(base), path), reference.with_integrator
 
 
 def _render_path(scene: mi.Scene, spp: int, seed: int) -> mi.TensorXf:
@@ -124,7 +123,7 @@ def measure(res: int, path_spps: list[int], repeats: int) -> dict:
         rows.append(_compare(label, params, spp, timing, err, scene.integrator().stats, path_scene, reference,
                              (a, b, c), max(path_spps), repeats))
     return {
-        "scene": "validation.cases.against_mitsuba.scene_whitted_bsdf", "resolution": [res, res],
+        "scene": "whitted_plugin.reference.whitted_bsdf_scene", "resolution": [res, res],
         "reference": {"integrator": "whitted", "aa": "grid", "aa_grid": 16, "max_depth": WHITTED_DEPTH,
                       "seconds": ref_timing.median},
         "path": {"max_depth": WHITTED_DEPTH + 1, "bsdfs": "whittedize (delta lobes only sampled)",

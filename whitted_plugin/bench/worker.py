@@ -84,7 +84,7 @@ def memory(args: argparse.Namespace) -> dict:
     # parent (the bench, pytest) would report the parent's size as its own peak.
     peak = _status_mib("VmHWM")
     return {"width": args.width, "height": args.height, "spp": args.spp, "seconds": seconds,
-            "passes": stats.passes, "rays": stats.rays, "memory_budget_mb": integrator.aa.memory_budget_mb,
+            "passes": stats.passes, "rays": stats.rays, "memory_budget_mb": integrator.config.memory_budget,
             "peak_rss_mib": peak, "rss_before_render_mib": before,
             "rss_after_first_pass_mib": trace[0] if trace else None,
             "rss_trace_mib": trace[:: max(1, len(trace) // 64)]}

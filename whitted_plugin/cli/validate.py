@@ -52,10 +52,11 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, AttributeError, ImportError, RuntimeError) as e:
         raise UsageError(f"cannot use variant {args.variant!r}: {e}") from None
 
-    from validation.case import SUITES as QUALITIES
-    from validation.cases import ALL
-    from validation.report import write_report
-    from validation.runner import run_suite
+    # The repository's validation/ folder, installed as whitted_plugin.validation (setup.py).
+    from whitted_plugin.validation.case import SUITES as QUALITIES
+    from whitted_plugin.validation.cases import ALL
+    from whitted_plugin.validation.report import write_report
+    from whitted_plugin.validation.runner import run_suite
 
     if args.list:
         for c in ALL:

@@ -21,13 +21,15 @@ from .film import Film
 TraceFn = Callable[..., object]
 
 
-def camera_rays(sensor: mi.Sensor, pos: mi.Point2f, lens: mi.Point2f | None = None):
-    """Rays through continuous film positions (and lens positions); returns ``(rays, weights)``."""
+def camera_rays(sensor: mi.Sensor, pos: mi.Point2f, lens: mi.Point2f | None = None, time: mi.Float | None = None):
+    """Rays through continuous film positions, lens positions (default: the lens centre) and times
+    (default: the shutter's opening); returns ``(rays, weights)``."""
     film = sensor.film()
     scale = dr.rcp(mi.ScalarVector2f(film.crop_size()))
     offset = -mi.ScalarVector2f(film.crop_offset()) * scale
     ray, weight = sensor.sample_ray_differential(
-        sensor.shutter_open(), 0.0, dr.fma(pos, scale, offset), lens if lens is not None else mi.Point2f(0.5))
+        sensor.shutter_open() if time is None else time, 0.0, dr.fma(pos, scale, offset),
+        lens if lens is not None else mi.Point2f(0.5))
     return ray, mi.Color3f(weight)
 
 
@@ -42,10 +44,12 @@ class FrameJob:
         self.stats = stats
         self._start_mb = resident_mb()
 
-    def trace(self, pos: mi.Point2f, ids: mi.UInt32, lens: mi.Point2f | None, progress=None):
-        """Camera samples at film positions ``pos`` (ids key their random numbers); returns the
-        weighted radiance and the :class:`~.wavefront.TraceResult` (depth from the camera)."""
-        rays, weight = camera_rays(self.sensor, pos, lens)
+    def trace(self, pos: mi.Point2f, ids: mi.UInt32, lens: mi.Point2f | None, progress=None,
+              time: mi.Float | None = None):
+        """Camera samples at film positions ``pos``, lens positions ``lens`` and times ``time`` (None:
+        the lens centre, the shutter's opening; ids key their random numbers); returns the weighted
+        radiance and the :class:`~.wavefront.TraceResult` (depth from the camera)."""
+        rays, weight = camera_rays(self.sensor, pos, lens, time)
         result = self._trace(rays, ids, progress)
         self.film.depth_from_eye(result, rays)
         return result.L * weight, result

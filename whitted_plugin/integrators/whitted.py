@@ -57,6 +57,9 @@ def define() -> type:
     class WhittedIntegrator(mi.SamplingIntegrator):
         def __init__(self, props: mi.Properties):
             super().__init__(props)
+            if not mi.is_rgb:
+                raise ValueError(f"whitted: the integrator traces RGB colour; variant {mi.variant()} is not "
+                                 "supported (use llvm_ad_rgb or cuda_ad_rgb)")
             self.config = settings.parse_properties(props)
             c = self.config
             self.pattern = pattern_for(c)
