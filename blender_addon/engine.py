@@ -15,7 +15,7 @@ import traceback
 import bpy
 import numpy as np
 
-from . import backend, export, pipeline
+from . import backend, export, pipeline, schema
 
 # What the last render did, for the tests and for anyone scripting Blender.
 LAST_RENDER: dict = {}
@@ -47,7 +47,8 @@ class WhittedEngineBase:
                                        layer=depsgraph.view_layer.name)
             self.end_result(result)
         except Exception as e:  # a failed render must reach the user, not only the console
-            traceback.print_exc()
+            if not isinstance(e, schema.settings().SettingError):  # a setting's own message says it all
+                traceback.print_exc()
             LAST_RENDER["error"] = message = f"Whitted: {_one_line(e)}"
             self.report({"ERROR"}, message)
 

@@ -10,15 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-BACKGROUND_DEPTH = 1.0e10  # what Cycles writes in the Depth pass where no surface is hit
+from . import schema
 
-# The add-on's antialiasing modes and the integrator's ``aa`` they use.
-AA_MODES = {"RANDOM": "sampler", "STRATIFIED": "sampler", "GRID": "grid", "JITTER": "jitter",
-            "ADAPTIVE": "adaptive", "NONE": "grid"}
-# Modes whose samples can be split over several integrator.render calls (each call a statistically
-# independent set of samples, so any prefix of calls is an image); a grid repeats, and adaptive
-# sampling decides per pixel, so those are one call each.
-SPLITTABLE = ("RANDOM", "STRATIFIED", "JITTER")
+BACKGROUND_DEPTH = 1.0e10  # what Cycles writes in the Depth pass where no surface is hit
 
 
 class Cancelled(Exception):
@@ -64,7 +58,7 @@ class RenderOptions:
     resolution: tuple[int, int]  # the full frame, percentage applied
     crop: tuple[int, int, int, int] | None = None  # x, y from the top, width, height
     samples: int = 4
-    antialiasing: str = "STRATIFIED"  # a key of AA_MODES
+    antialiasing: str = "STRATIFIED"  # the add-on's mode (see aa_plan)
     seed: int = 0
     integrator: dict = field(default_factory=lambda: {"type": "whitted"})  # aa settings included
     transparent: bool = False
@@ -73,7 +67,7 @@ class RenderOptions:
 
     @property
     def memory_budget_mb(self) -> float:
-        return float(self.integrator.get("memory_budget", 1024.0))
+        return float(self.integrator.get("memory_budget", schema.default("memory_budget")))
 
 
 @dataclass
@@ -97,15 +91,14 @@ def sampler_dict(antialiasing: str, spp: int) -> dict:
     return {"type": "independent", "sample_count": int(spp)}
 
 
-def call_plan(antialiasing: str, spp: int, lanes_per_spp: int, budget_lanes: int) -> list[int]:
-    """The integrator spp of each render call: as many as fit one integrator pass over the frame
-    (so that Escape keeps every finished call), and one call for grid and adaptive.
-
-    ``lanes_per_spp``: the wavefront lanes of one spp over the frame (pixels, times the cells of a
-    grid for jitter); ``budget_lanes``: the lanes of one integrator pass."""
-    if antialiasing not in SPLITTABLE:
+def call_plan(pattern, antialiasing: str, spp: int, frame: tuple[int, int], budget_mb: float) -> list[int]:
+    """The integrator spp of each render call: as many as the sampling ``pattern`` fits in one pass
+    over the ``frame`` (width, height) under ``budget_mb``, so that Escape keeps every finished
+    call; one call where the pattern's spp cannot be split into independent sample sets (grid,
+    adaptive). Stratified calls are squares (each call a whole stratified grid)."""
+    if not pattern.splittable:
         return [spp]
-    per = max(1, min(spp, budget_lanes // max(lanes_per_spp, 1)))
+    per = max(1, min(spp, pattern.spp_per_pass(*frame, budget_mb)))
     if antialiasing == "STRATIFIED":
         per = max(1, math.isqrt(per)) ** 2
     plan = [per] * (spp // per)
@@ -114,11 +107,14 @@ def call_plan(antialiasing: str, spp: int, lanes_per_spp: int, budget_lanes: int
     return plan
 
 
-def _find_sensor(scene_dict: dict) -> dict:
-    for value in scene_dict.values():
-        if isinstance(value, dict) and value.get("type") in ("perspective", "orthographic", "thinlens"):
-            return value
-    raise ValueError("the USD file has no camera to render from")
+def film_entries(opts: RenderOptions) -> dict:
+    """The film entries the engine needs over the reader's film: RGBA, a box filter, no border
+    samples (Blender's pixels are the plain mean of their own samples), and the border's crop."""
+    film = {"pixel_format": "rgba", "rfilter": {"type": "box"}, "sample_border": False}
+    if opts.crop is not None:
+        x, y, cw, ch = opts.crop
+        film.update(crop_offset_x=int(x), crop_offset_y=int(y), crop_width=int(cw), crop_height=int(ch))
+    return film
 
 
 def load(usd_path: str, opts: RenderOptions, variant: str, warnings: list | None = None):
@@ -133,20 +129,12 @@ def load(usd_path: str, opts: RenderOptions, variant: str, warnings: list | None
     whitted_plugin.set_variant(variant)
     from whitted_plugin import usd
 
-    translation = usd.translate(str(usd_path), resolution=tuple(opts.resolution), integrator=opts.integrator)
-    if warnings is not None:
-        warnings += [str(w) for w in translation.report.warnings]
-    scene_dict = translation.scene
-    sensor = _find_sensor(scene_dict)
     plan = aa_plan(opts.antialiasing, opts.samples, int(opts.integrator.get("aa_grid", 2)))
-    sensor["sampler"] = sampler_dict(opts.antialiasing, plan.spp)
-    w, h = opts.resolution
-    film = {"type": "hdrfilm", "width": int(w), "height": int(h), "pixel_format": "rgba",
-            "rfilter": {"type": "box"}, "sample_border": False}
-    if opts.crop is not None:
-        x, y, cw, ch = opts.crop
-        film.update(crop_offset_x=int(x), crop_offset_y=int(y), crop_width=int(cw), crop_height=int(ch))
-    sensor["film"] = film
+    spec = usd.read(str(usd_path), resolution=tuple(opts.resolution))
+    if warnings is not None:
+        warnings += [str(w) for w in spec.report.warnings]
+    scene_dict = usd.scene_dict(spec, integrator=opts.integrator, film=film_entries(opts),
+                                sampler=sampler_dict(opts.antialiasing, plan.spp))
     return mi.load_dict(scene_dict, parallel=False), plan.spp
 
 
@@ -158,18 +146,14 @@ def render(scene, spp: int, opts: RenderOptions, progress=None, should_stop=None
     own seeds: Escape keeps the calls that finished. Grid and adaptive are one call, stopped after
     its current pass; with nothing finished that is :class:`Cancelled`."""
     from whitted_plugin import RenderCancelled
-    from whitted_plugin.integrators.passes import BYTES_PER_LANE  # the integrator's own pass sizing
 
     start = time.perf_counter()
     sensor = scene.sensors()[0]
     integrator = scene.integrator()
+    pattern = integrator.pattern  # the integrator's sampling pattern: it says how its spp split
     cw, ch = (int(v) for v in sensor.film().crop_size())
-    mode = opts.antialiasing
-    aa = AA_MODES[mode]
-    grid = int(integrator.aa.grid) if aa == "jitter" else 1
-    plan = call_plan(mode, spp, cw * ch * grid * grid, int(opts.memory_budget_mb * 2**20 / BYTES_PER_LANE))
-    label = {"sampler": f"{spp} samples", "jitter": f"{spp} jittered {grid}x{grid} grids",
-             "grid": f"{integrator.aa.grid}x{integrator.aa.grid} grid", "adaptive": "adaptive"}[aa]
+    plan = call_plan(pattern, opts.antialiasing, spp, (cw, ch), opts.memory_budget_mb)
+    label = pattern.describe(spp)
     total, rays, passes, primary, done, calls, cancelled = None, 0, 0, 0, 0, 0, False
     refined: list = []
     for i, n in enumerate(plan):
@@ -209,15 +193,29 @@ def render(scene, spp: int, opts: RenderOptions, progress=None, should_stop=None
         if progress is not None:
             progress((i + 1) / len(plan), f"Pass {i + 1}/{len(plan)} done" if len(plan) > 1 else "Done")
     image = (total / done).astype(np.float32)
-    # Channels: R, G, B, A, then the AOVs "depth,normal" in that order.
-    combined = np.ascontiguousarray(image[..., :4])
+    channels = _channels(image, integrator.aov_names())
+    combined = np.ascontiguousarray(image[..., :4])  # R, G, B, A (the film is RGBA)
     if not opts.transparent:
         combined[..., 3] = 1.0
-    t = image[..., 4]
-    n_mi = image[..., 5:8]
+    t = channels("depth.Z")[..., 0]
+    n_mi = channels("normal.X", "normal.Y", "normal.Z")
     depth, normal = _blender_depth_normal(sensor, t, n_mi, opts)
     return Frame(combined, depth, normal, rays, passes, round(primary / max(cw * ch, 1), 3),
                  time.perf_counter() - start, cancelled, calls, refined)
+
+
+def _channels(image: np.ndarray, aov_names: list[str]):
+    """``channels(name, ...)``: those AOV channels of ``image`` (the integrator's names, e.g.
+    ``depth.Z``); the AOVs are its last channels, after R, G, B and A."""
+    first = image.shape[-1] - len(aov_names)
+
+    def channels(*names: str) -> np.ndarray:
+        missing = [n for n in names if n not in aov_names]
+        if missing:
+            raise RuntimeError(f"the image has no {', '.join(missing)} channel (it has {', '.join(aov_names)})")
+        return image[..., [first + aov_names.index(n) for n in names]]
+
+    return channels
 
 
 def _blender_depth_normal(sensor, t: np.ndarray, n_mi: np.ndarray, opts: RenderOptions):

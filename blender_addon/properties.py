@@ -1,9 +1,15 @@
 """Every PropertyGroup of the add-on: render settings (``scene.whitted``) and the material panel's
-Whitted parameters (``material.whitted``)."""
+Whitted parameters (``material.whitted``).
+
+The integrator's settings in ``scene.whitted`` are made from ``whitted_plugin.settings`` (one
+property per setting with a Blender label, named as the setting); the export reads them back by name.
+"""
 
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, PointerProperty
+
+from . import schema
 
 # Explicit numbers: a .blend file stores the number, and these keep the first version's meaning.
 ANTIALIASING = [
@@ -26,7 +32,44 @@ BACKENDS = [
 ]
 
 
+def _range(setting, cast) -> dict:
+    out = {}
+    if setting.minimum is not None:
+        out["min"] = cast(setting.minimum)
+    if setting.maximum is not None:
+        out["max"] = cast(setting.maximum)
+    if setting.soft_max is not None:
+        out["soft_max"] = cast(setting.soft_max)
+    return out
+
+
+def setting_property(setting):
+    """The Blender property of one integrator setting (``whitted_plugin.settings.Setting``): its
+    label, tooltip, default and range come from the schema."""
+    common = {"name": setting.blender, "description": setting.doc.rstrip(".")}
+    kind = setting.kind
+    if kind == "int":
+        return IntProperty(default=int(setting.default), **_range(setting, int), **common)
+    if kind == "float":
+        return FloatProperty(default=float(setting.default), **_range(setting, float), **common)
+    if kind == "bool":
+        return BoolProperty(default=bool(setting.default), **common)
+    if kind == "choice":
+        # Explicit numbers (the choice's place in the schema): a .blend file stores the number.
+        docs = setting.choice_docs or [setting.doc.rstrip(".")] * len(setting.choices)
+        pairs = zip(setting.choices, docs, strict=True)
+        items = [(c, c.replace("_", " ").title(), doc, i) for i, (c, doc) in enumerate(pairs)]
+        return EnumProperty(items=items, default=setting.default, **common)
+    if kind == "rgb":
+        return FloatVectorProperty(size=3, subtype=setting.blender_subtype, default=tuple(setting.default),
+                                   **_range(setting, float), **common)
+    raise TypeError(f"no Blender property for the {kind} setting {setting.name!r}")
+
+
 class WhittedRenderSettings(bpy.types.PropertyGroup):
+    """``scene.whitted``: the add-on's own settings (samples, antialiasing, backend, seed), then one
+    property per integrator setting that has a Blender label (:func:`.schema.blender_settings`)."""
+
     samples: IntProperty(name="Samples", description="Camera rays per pixel", default=4, min=1, max=4096,
                          soft_max=256)
     preview_samples: IntProperty(name="Preview Samples", description="Camera rays per pixel in material "
@@ -35,33 +78,17 @@ class WhittedRenderSettings(bpy.types.PropertyGroup):
                                description="Where the samples of a pixel go")
     jitter_grid: IntProperty(name="Jitter Cells", description="Cells per side of a jittered grid", default=2,
                              min=1, max=16)
-    aa_threshold: FloatVectorProperty(name="Threshold", size=3, min=0.0, max=1.0, default=(0.25, 0.2, 0.4),
-                                      description="Adaptive: per-channel (red, green, blue) contrast "
-                                      "(max - min) / (max + min) above which a cell is subdivided")
-    aa_max_level: IntProperty(name="Max Level", default=3, min=0, max=6,
-                              description="Adaptive: deepest subdivision, up to 2^level x 2^level samples "
-                              "in a pixel")
-    max_depth: IntProperty(name="Max Depth", description="Longest chain of rays, the eye ray included",
-                           default=8, min=1, max=64)
-    shading: EnumProperty(name="Shading", default="physical", items=[
-        ("physical", "Physical", "The scene's materials and lights in physical units, as Cycles renders them"),
-        ("classic", "Classic", "Whitted's 1980 formula, without the 1/pi"),
-    ])
-    ambient: FloatVectorProperty(name="Ambient", subtype="COLOR", size=3, min=0.0, soft_max=1.0,
-                                 default=(0.0, 0.0, 0.0), description="Ambient colour added at every hit")
-    shadows: EnumProperty(name="Shadows", default="opaque", items=[
-        ("opaque", "Opaque", "Every surface blocks shadow rays (Whitted's, and Cycles' without caustics)"),
-        ("transmissive", "Transmissive", "Shadow rays pass through glass, tinted by it"),
-    ])
-    area_samples: IntProperty(name="Area Light Samples", description="Stratified shadow rays per area light "
-                              "and shaded point", default=16, min=1, max=1024)
-    hide_emitters: BoolProperty(name="Hide Emitters", default=False,
-                                description="Hide lights and the world seen directly by the camera")
     backend: EnumProperty(name="Backend", items=BACKENDS, default="AUTO")
     seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the sample positions")
-    memory_budget: IntProperty(name="Memory Budget", default=1024, min=1, soft_max=16384, subtype="UNSIGNED",
-                               description="Megabytes a pass may use: larger renders run in more passes "
-                               "(Escape stops after the current pass)")
+
+
+def _add_integrator_properties(cls) -> None:
+    for setting in schema.blender_settings():
+        assert setting.name not in cls.__annotations__, setting.name
+        cls.__annotations__[setting.name] = setting_property(setting)
+
+
+_add_integrator_properties(WhittedRenderSettings)
 
 
 class WhittedMaterialSettings(bpy.types.PropertyGroup):
@@ -82,14 +109,32 @@ class WhittedMaterialSettings(bpy.types.PropertyGroup):
 classes = (WhittedRenderSettings, WhittedMaterialSettings)
 
 
+@bpy.app.handlers.persistent
+def migrate_settings(_=None) -> None:
+    """After a file loads: a float setting stored as an integer (``memory_budget`` was an
+    IntProperty before the schema) would be ignored by Blender, which reads a stored value only
+    where its type matches; keep the user's value as a float."""
+    floats = [s.name for s in schema.blender_settings() if s.kind == "float"]
+    for scene in bpy.data.scenes:
+        w = scene.whitted
+        for name in floats:
+            raw = w.get(name)
+            if isinstance(raw, int):
+                del w[name]
+                setattr(w, name, float(raw))
+
+
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     bpy.types.Scene.whitted = PointerProperty(type=WhittedRenderSettings)
     bpy.types.Material.whitted = PointerProperty(type=WhittedMaterialSettings)
+    bpy.app.handlers.load_post.append(migrate_settings)
 
 
 def unregister():
+    if migrate_settings in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(migrate_settings)
     del bpy.types.Material.whitted
     del bpy.types.Scene.whitted
     for cls in reversed(classes):

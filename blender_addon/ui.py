@@ -66,6 +66,7 @@ class WHITTED_RENDER_PT_tracing(WhittedButtonsPanel, bpy.types.Panel):
         s = context.scene.whitted
         col = layout.column()
         col.prop(s, "max_depth")
+        col.prop(s, "min_weight")
         col.prop(s, "shading")
         col.prop(s, "ambient")
         col.prop(s, "shadows")

@@ -49,6 +49,7 @@ class Setting:
     doc: str
     details: str = ""
     choices: tuple[str, ...] = ()
+    choice_docs: tuple[str, ...] = ()  # one line per choice (the Blender menu's tooltips)
     minimum: float | None = None
     above: bool = False
     maximum: float | None = None
@@ -235,14 +236,18 @@ SETTINGS: tuple[Setting, ...] = (
             "`physical`: the scene's BSDFs and emitters in their units; `classic`: the seed's model "
             "`c_r c_a + Σ S_i (c_r c_l max(0, n·l) + c_l c_p max(0, h·n)^p)` without 1/π (other BSDFs "
             "times π; environments only colour escaping rays).",
-            choices=SHADINGS, cli="--shading", blender="Shading"),
+            choices=SHADINGS, cli="--shading", blender="Shading",
+            choice_docs=("The scene's materials and lights in physical units, as Cycles renders them",
+                         "Whitted's 1980 formula, without the 1/pi")),
     Setting("ambient", "rgb", (0.0, 0.0, 0.0), "Ambient colour c_a, added as c_r c_a at every hit.",
             minimum=0.0, cli="--ambient", metavar="A|R,G,B", blender="Ambient", blender_subtype="COLOR",
             soft_max=1.0),
     Setting("shadows", "choice", "opaque", "How shadow rays meet surfaces.",
             "`opaque`: any surface blocks them; `transmissive`: they pass through transmissive surfaces, "
             "attenuated per channel, without bending.",
-            choices=SHADOWS, cli="--shadows", blender="Shadows"),
+            choices=SHADOWS, cli="--shadows", blender="Shadows",
+            choice_docs=("Every surface blocks shadow rays (Whitted's, and Cycles' without caustics)",
+                         "Shadow rays pass through glass, tinted by it")),
     Setting("area_samples", "int", 16, "Stratified shadow samples per area light or environment.",
             "Rounded up to a square (16 = 4 x 4).",
             minimum=1, cli="--area-samples", metavar="N", blender="Area Light Samples", soft_max=256),

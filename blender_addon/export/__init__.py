@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdRender
 
+from .. import schema
 from . import camera, light, material, mesh, world
 from .names import NameTable
 
@@ -65,13 +66,15 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
     prim as ``whitted:*`` attributes, so that ``whitted render FILE`` renders what the engine does.
     """
     scene = depsgraph.scene
+    if integrator is None and getattr(scene, "whitted", None) is not None:
+        integrator = usd_settings(scene.whitted)
+    attributes = _integrator_attributes(integrator or {})  # a bad setting fails before anything is written
     stage = Usd.Stage.CreateNew(str(path))
     summary = write_to_stage(depsgraph, stage, resolution=resolution or render_size(scene.render),
                              camera_object=camera_object or scene.camera, is_preview=is_preview)
-    if integrator is None and getattr(scene, "whitted", None) is not None:
-        integrator = usd_settings(scene.whitted)
-    if integrator:
-        _write_integrator(stage, integrator)
+    prim = stage.GetPrimAtPath("/Render/settings")
+    for name, vtype, value in attributes:
+        prim.CreateAttribute(name, vtype).Set(value)
     stage.GetRootLayer().Save()
     summary.path = str(path)
     return summary
@@ -149,54 +152,63 @@ def write_to_stage(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is
     return summary
 
 
-def integrator_settings(settings, is_preview: bool = False) -> dict:
-    """The ``whitted`` integrator dictionary for the scene's Whitted settings (``scene.whitted``);
-    previews use stratified sampling."""
-    from ..pipeline import aa_plan
+def integrator_values(settings, is_preview: bool = False) -> dict:
+    """The integrator's settings for the scene's Whitted settings (``scene.whitted``), checked and
+    coerced by ``whitted_plugin.settings`` (``{name: value}``, a colour as a 3-tuple): every setting
+    that has a Blender property, and ``aa``/``aa_grid`` from the antialiasing mode. Previews use
+    stratified sampling and a shallower tree. A bad value raises ``SettingError``, naming the setting."""
+    plan = _aa_plan(settings, is_preview)
+    values = {s.name: _value(getattr(settings, s.name)) for s in schema.blender_settings()}
+    if is_preview:
+        values["max_depth"] = min(values["max_depth"], 4)
+        values["area_samples"] = min(values["area_samples"], 4)
+    values.update(aa=plan.aa, aa_grid=plan.grid)
+    config = schema.settings().make_config(values, where="scene.whitted")
+    return {name: getattr(config, name) for name in values}
 
-    mode = "STRATIFIED" if is_preview else settings.antialiasing
-    plan = aa_plan(mode, settings.preview_samples if is_preview else settings.samples, settings.jitter_grid)
-    return {
-        "type": "whitted",
-        "max_depth": min(settings.max_depth, 4) if is_preview else int(settings.max_depth),
-        "shading": settings.shading,
-        "ambient": [float(c) for c in settings.ambient],
-        "shadows": settings.shadows,
-        "area_samples": min(settings.area_samples, 4) if is_preview else int(settings.area_samples),
-        "hide_emitters": bool(settings.hide_emitters),
-        "aa": plan.aa,
-        "aa_grid": plan.grid,
-        "aa_threshold": [float(c) for c in settings.aa_threshold],
-        "aa_max_level": int(settings.aa_max_level),
-        "memory_budget": float(settings.memory_budget),
-    }
+
+def integrator_settings(settings, is_preview: bool = False) -> dict:
+    """The ``whitted`` integrator dictionary (Mitsuba's form) of :func:`integrator_values`."""
+    return {"type": "whitted", **schema.settings().to_mitsuba(integrator_values(settings, is_preview))}
 
 
 def usd_settings(settings, is_preview: bool = False) -> dict:
-    """What goes on ``/Render/settings`` as ``whitted:*``: the integrator's settings and its spp
-    (sampler: samples, jitter: grids), so that ``whitted render FILE`` renders what the engine does."""
+    """What goes on ``/Render/settings`` as ``whitted:*``: :func:`integrator_values` and the spp
+    (the sampler's count: sampler, samples; jitter, grids), so that ``whitted render FILE`` renders
+    what the engine does."""
+    return {**integrator_values(settings, is_preview), "spp": _aa_plan(settings, is_preview).spp}
+
+
+def _aa_plan(settings, is_preview: bool):
     from ..pipeline import aa_plan
 
     mode = "STRATIFIED" if is_preview else settings.antialiasing
-    plan = aa_plan(mode, settings.preview_samples if is_preview else settings.samples, settings.jitter_grid)
-    return {**integrator_settings(settings, is_preview), "spp": plan.spp}
+    return aa_plan(mode, settings.preview_samples if is_preview else settings.samples, settings.jitter_grid)
 
 
-_INTEGRATOR_TYPES = {"max_depth": Sdf.ValueTypeNames.Int, "shading": Sdf.ValueTypeNames.String,
-                     "ambient": Sdf.ValueTypeNames.Color3f, "shadows": Sdf.ValueTypeNames.String,
-                     "area_samples": Sdf.ValueTypeNames.Int, "hide_emitters": Sdf.ValueTypeNames.Bool,
-                     "aa": Sdf.ValueTypeNames.String, "aa_grid": Sdf.ValueTypeNames.Int,
-                     "aa_threshold": Sdf.ValueTypeNames.Color3f, "aa_max_level": Sdf.ValueTypeNames.Int,
-                     "spp": Sdf.ValueTypeNames.Int}
-_COLOURS = ("ambient", "aa_threshold")
+def _value(v):
+    """A Blender property's value as plain Python (a colour's bpy_prop_array as a tuple)."""
+    return tuple(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
 
 
-def _write_integrator(stage: Usd.Stage, integrator: dict) -> None:
-    prim = stage.GetPrimAtPath("/Render/settings")
-    for name, vtype in _INTEGRATOR_TYPES.items():
-        if name in integrator:
-            value = integrator[name]
-            prim.CreateAttribute(f"whitted:{name}", vtype).Set(Gf.Vec3f(*value) if name in _COLOURS else value)
+def _integrator_attributes(integrator: dict) -> list[tuple[str, Sdf.ValueTypeName, object]]:
+    """The ``whitted:NAME`` attributes (name, type, value) of the settings in ``integrator``, typed
+    and checked by ``whitted_plugin.settings``, and ``whitted:spp``."""
+    settings = schema.settings()
+    values = {k: v for k, v in integrator.items() if k not in ("type", "spp")}
+    config = settings.make_config(values, where="whitted:* settings")
+    out = []
+    for name in values:
+        setting = settings.BY_NAME[name]
+        if not setting.usd:
+            continue
+        value = settings.to_usd(setting, getattr(config, name))
+        if setting.kind == "rgb":
+            value = Gf.Vec3f(*value)
+        out.append((setting.usd_name, getattr(Sdf.ValueTypeNames, settings.usd_type(setting)), value))
+    if "spp" in integrator:
+        out.append(("whitted:spp", Sdf.ValueTypeNames.Int, int(integrator["spp"])))
+    return out
 
 
 def _visible(inst, obj) -> bool:

@@ -11,6 +11,7 @@ render is written with ``write_still=True`` and read back by the tests with Open
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -150,7 +151,8 @@ SCENES = {
 # -- rendering ---------------------------------------------------------------------------------
 
 def comparable_settings(scene, max_depth=8, samples=64):
-    """REFERENCES 7: Cycles restricted to what a Whitted tracer computes, and the same for Whitted."""
+    """Cycles restricted to what a Whitted tracer computes, and the same for Whitted (docs/cycles.md,
+    'Whitted-comparable settings')."""
     scene.render.resolution_x, scene.render.resolution_y = SIZE
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = False
@@ -227,6 +229,7 @@ def job_main(out: Path, zip_path: str) -> dict:
     res.update(border_renders(scene, out))
     res.update(aa_modes(scene, out))
     res.update(cancel(scene, out))
+    res.update(old_file(out))
     res.update(lifecycle())
     return res
 
@@ -253,7 +256,49 @@ def export_and_compare(scene, out: Path) -> dict:
     comparable_settings(scene)
     add_node_materials(scene)
     bpy.ops.whitted.export_usd(filepath=str(out / "materials.usda"))
-    return {"export": {"size": list(SIZE)}}
+    # Settings away from their defaults, the ones the reader used to drop or the add-on to miss.
+    w = scene.whitted
+    w.min_weight, w.memory_budget, w.shadows, w.hide_emitters = 0.0125, 512.5, "transmissive", True
+    try:
+        bpy.ops.whitted.export_usd(filepath=str(out / "settings.usda"))
+    finally:
+        for name in ("min_weight", "memory_budget", "shadows", "hide_emitters"):
+            w.property_unset(name)  # back to the schema's default
+    # A value the schema refuses (Blender's range allows it: the schema's minimum is exclusive).
+    w.memory_budget = 0.0
+    bad: dict = {}
+    try:
+        try:
+            bpy.ops.whitted.export_usd(filepath=str(out / "bad_settings.usda"))
+            bad["export_error"] = None
+        except RuntimeError as e:
+            bad["export_error"] = str(e)
+        with contextlib.suppress(RuntimeError):  # the engine's report; LAST_RENDER has it
+            render(scene, "WHITTED", str(out / "bad_settings.exr"))
+        bad["render_error"] = engine_module().LAST_RENDER.get("error")
+    finally:
+        w.property_unset("memory_budget")
+    return {"export": {"size": list(SIZE)}, "properties": scene_properties(), "bad_settings": bad}
+
+
+def scene_properties() -> dict:
+    """What ``scene.whitted`` declares: each property's type, default, range, label and tooltip."""
+    out = {}
+    for prop in bpy.types.Scene.bl_rna.properties["whitted"].fixed_type.properties:
+        if prop.identifier in ("rna_type", "name"):  # every PropertyGroup's
+            continue
+        info = {"type": prop.type, "name": prop.name, "description": prop.description}
+        if prop.type in ("INT", "FLOAT"):
+            array = getattr(prop, "is_array", False) and prop.array_length > 0
+            info.update(default=list(prop.default_array) if array else prop.default, hard_min=prop.hard_min,
+                        hard_max=prop.hard_max, soft_max=prop.soft_max, size=prop.array_length,
+                        subtype=prop.subtype)
+        elif prop.type == "BOOLEAN":
+            info["default"] = prop.default
+        elif prop.type == "ENUM":
+            info.update(default=prop.default, items=[[i.identifier, i.value] for i in prop.enum_items])
+        out[prop.identifier] = info
+    return out
 
 
 def add_node_materials(scene):
@@ -322,13 +367,14 @@ def aa_modes(scene, out: Path) -> dict:
         w.memory_budget = 3  # 6990 lanes: one 2x2 grid over 48x36 per call
         t = render(scene, "WHITTED", str(out / "aa_JITTER_split.exr"))
         res["JITTER_split"] = dict(engine_module().LAST_RENDER, wall=t)
-        w.memory_budget = 1024
+        w.property_unset("memory_budget")
         w.antialiasing, w.aa_threshold, w.aa_max_level = "ADAPTIVE", (0.1, 0.1, 0.1), 3
         bpy.ops.whitted.export_usd(filepath=str(out / "adaptive.usda"))
         t = render(scene, "WHITTED", str(out / "aa_ADAPTIVE_fine.exr"))
         res["ADAPTIVE_fine"] = dict(engine_module().LAST_RENDER, wall=t)
     finally:
-        w.antialiasing, w.samples, w.memory_budget = "STRATIFIED", 4, 1024
+        w.antialiasing, w.samples = "STRATIFIED", 4
+        w.property_unset("memory_budget")
         w.aa_threshold, w.aa_max_level = (0.25, 0.2, 0.4), 2
     return {"aa": res}
 
@@ -360,8 +406,20 @@ def cancel(scene, out: Path) -> dict:
             res[mode] = {"full": full, "cancelled": dict(engine_module().LAST_RENDER, wall=t)}
     finally:
         bpy.utils.unregister_class(EscapeAfterFirstPass)
-        w.memory_budget, w.antialiasing, w.samples = 1024, "STRATIFIED", 4
+        w.antialiasing, w.samples = "STRATIFIED", 4
+        w.property_unset("memory_budget")
     return {"cancel": res}
+
+
+def old_file(out: Path) -> dict:
+    """A .blend from before the settings schema: memory_budget stored as an integer."""
+    w = bpy.context.scene.whitted
+    w["memory_budget"] = 300  # what an IntProperty stored
+    path = str(out / "old_settings.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    w = bpy.context.scene.whitted
+    return {"old_file": {"memory_budget": w.memory_budget, "stored": type(w.get("memory_budget")).__name__}}
 
 
 def lifecycle() -> dict:
@@ -399,8 +457,10 @@ def _menu_ops() -> set[str]:
 def job_prefs(out: Path, zip_path: str) -> dict:
     """With no usable backend: what the preferences say, and what a render reports."""
     install(zip_path)
+    # What registering loaded (the property group is made from whitted_plugin.settings).
+    loaded = sorted(m for m in ("mitsuba", "drjit", "whitted_plugin") if m in sys.modules)
     mod = __import__(f"{ADDON}.backend", fromlist=["describe"])
-    res = {"describe": mod.describe(), "problem": mod.problem()}
+    res = {"loaded_at_install": loaded, "describe": mod.describe(), "problem": mod.problem()}
     scene = bpy.context.scene
     comparable_settings(scene)
     try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import zipfile
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 from blender_helpers import layer, mean_relative_error, read_exr
 
-# Mean relative error allowed against Cycles with the Whitted-comparable settings (REFERENCES 7):
+# Mean relative error allowed against Cycles with the Whitted-comparable settings (docs/cycles.md,
+# 'Whitted-comparable settings'):
 # the lights and the delta materials are exact, what is left is Cycles' noise and antialiasing at
 # 48x36 (measured about 1-2 %). The default scene's Principled BSDF has a GGX highlight that Whitted
 # draws as a Blinn-Phong lobe (measured 6.6 %).
@@ -23,7 +25,10 @@ def test_build_makes_a_linux_x64_zip_with_the_wheels(addon_zip):
     with zipfile.ZipFile(addon_zip) as z:
         names = z.namelist()
         manifest = z.read("blender_manifest.toml").decode()
-    wheels = [n for n in names if n.startswith("wheels/")]
+        wheels = [n for n in names if n.startswith("wheels/")]
+        # Blender's site-packages is shared: no bundled wheel may install a top-level `validation`.
+        assert not [(w, n) for w in wheels for n in zipfile.ZipFile(io.BytesIO(z.read(w))).namelist()
+                    if n.startswith("validation/")]
     assert any(w.startswith("wheels/mitsuba-3.9.1-cp311") for w in wheels), wheels
     assert any(w.startswith("wheels/drjit-1.5.0-cp311") for w in wheels), wheels
     assert any(w.startswith("wheels/whitted_plugin-") for w in wheels), wheels
@@ -49,6 +54,50 @@ def test_disabling_unregisters_cleanly_and_enabling_again_works(main_job):
     assert not any(disabled.values()), disabled
     assert "WHITTED_ENGINE_OK" not in main_job["_log"]
     assert "Traceback" not in main_job["_log"].split("lifecycle")[-1]
+
+
+_BLENDER_TYPE = {"int": "INT", "float": "FLOAT", "bool": "BOOLEAN", "choice": "ENUM", "rgb": "FLOAT"}
+_OWN_PROPERTIES = {"samples", "preview_samples", "antialiasing", "jitter_grid", "backend", "seed"}
+
+
+def test_an_old_files_integer_memory_budget_is_kept(main_job):
+    assert main_job["old_file"] == {"memory_budget": 300.0, "stored": "float"}
+
+
+def test_registering_loads_neither_mitsuba_nor_the_package(no_backend_job):
+    """The property group reads whitted_plugin/settings.py on its own: Mitsuba loads on the first render."""
+    assert no_backend_job["loaded_at_install"] == []
+
+
+def test_render_settings_are_made_from_the_integrators_schema(main_job):
+    """scene.whitted: the add-on's own settings, and one property per integrator setting with a
+    Blender label, under the setting's name, with its label, tooltip, default and range."""
+    from whitted_plugin import settings
+
+    props = main_job["properties"]
+    schema = [s for s in settings.SETTINGS if s.blender]
+    assert set(props) == _OWN_PROPERTIES | {s.name for s in schema}
+    assert {"min_weight", "memory_budget", "aa_threshold", "aa_max_level"} <= set(props)
+    for s in schema:
+        p = props[s.name]
+        assert (p["type"], p["name"], p["description"]) == (_BLENDER_TYPE[s.kind], s.blender, s.doc.rstrip(".")), s.name
+        if s.kind == "rgb":
+            assert p["size"] == 3 and p["subtype"] == s.blender_subtype
+            assert p["default"] == pytest.approx(list(s.default)), s.name
+        elif s.kind == "choice":
+            assert p["default"] == s.default and [i for i, _ in p["items"]] == list(s.choices)
+            assert [n for _, n in p["items"]] == list(range(len(s.choices)))  # the numbers a .blend stores
+        else:
+            assert p["default"] == pytest.approx(s.default), s.name
+        if s.minimum is not None:
+            assert p["hard_min"] == pytest.approx(s.minimum), s.name
+        if s.maximum is not None:
+            assert p["hard_max"] == pytest.approx(s.maximum), s.name
+        if s.soft_max is not None:
+            assert p["soft_max"] == pytest.approx(s.soft_max), s.name
+    assert props["memory_budget"]["type"] == "FLOAT"  # an IntProperty before the schema
+    numbers = dict(props["antialiasing"]["items"])
+    assert numbers == {"RANDOM": 3, "STRATIFIED": 2, "GRID": 1, "JITTER": 4, "ADAPTIVE": 5, "NONE": 0}
 
 
 @pytest.mark.parametrize("case", ["default", "point", "spot", "area", "sun", "mirror", "glass"])

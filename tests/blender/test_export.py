@@ -9,9 +9,9 @@ import mitsuba as mi
 import numpy as np
 import pytest
 from blender_helpers import layer, mean_relative_error, read_exr
-from pxr import Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Sdf, Usd, UsdGeom, UsdLux, UsdShade
 
-from whitted_plugin import usd
+from whitted_plugin import settings, usd
 
 SIZE = (48, 36)
 
@@ -40,6 +40,41 @@ def test_exported_file_carries_the_render_settings(main_job):
     assert settings.GetAttribute("whitted:aa_grid").Get() == 2
 
 
+def test_exported_file_carries_every_integrator_setting_and_the_reader_reads_them(main_job):
+    """Each setting the add-on has a property for is written as ``whitted:NAME`` with the schema's
+    type, memory_budget and min_weight included, and the USD reader reads them back."""
+    path = Path(main_job["_out"]) / "settings.usda"
+    stage = Usd.Stage.Open(str(path))
+    prim = stage.GetPrimAtPath("/Render/settings")
+    for s in settings.SETTINGS:
+        if s.blender or s.name in ("aa", "aa_grid"):
+            attr = prim.GetAttribute(s.usd_name)
+            assert attr and attr.HasAuthoredValue(), s.name
+            assert attr.GetTypeName() == getattr(Sdf.ValueTypeNames, settings.usd_type(s)), s.name
+    assert prim.GetAttribute("whitted:min_weight").Get() == pytest.approx(0.0125, rel=1e-6)  # a float
+    assert prim.GetAttribute("whitted:memory_budget").Get() == 512.5
+    assert prim.GetAttribute("whitted:spp").Get() == 4
+    assert not prim.GetAttribute("whitted:aovs")  # the engine's passes are not the file's
+    spec = usd.read(str(path))
+    assert spec.integrator["min_weight"] == pytest.approx(0.0125, rel=1e-6)
+    assert spec.integrator["memory_budget"] == 512.5 and spec.spp == 4
+    integrator = usd.scene_dict(spec)["integrator"]
+    assert integrator["type"] == "whitted"
+    read = settings.make_config({k: v for k, v in integrator.items() if k != "type"})
+    assert read.min_weight == pytest.approx(0.0125, rel=1e-6) and read.memory_budget == 512.5
+    assert (read.shadows, read.hide_emitters, read.max_depth, read.aa) == ("transmissive", True, 8, "sampler")
+    scene = usd.load_scene(str(path), resolution=SIZE)
+    assert np.isfinite(np.array(mi.render(scene, spp=1))).all()
+
+
+def test_a_setting_the_schema_refuses_fails_the_export_and_the_render_by_name(main_job):
+    bad = main_job["bad_settings"]
+    assert bad["export_error"] is not None and "'memory_budget' must be > 0" in bad["export_error"]
+    assert bad["render_error"] is not None and "'memory_budget' must be > 0" in bad["render_error"]
+    assert not (Path(main_job["_out"]) / "bad_settings.usda").exists()  # refused before anything is written
+    assert "Traceback" not in main_job["_log"]  # a user's mistake, not a bug
+
+
 def test_exported_adaptive_settings_render_the_engines_image(main_job):
     """The antialiasing settings go on /Render/settings and come back through the USD reader."""
     out = Path(main_job["_out"])
@@ -49,14 +84,15 @@ def test_exported_adaptive_settings_render_the_engines_image(main_job):
     assert np.allclose(settings.GetAttribute("whitted:aa_threshold").Get(), (0.1, 0.1, 0.1))
     assert settings.GetAttribute("whitted:aa_max_level").Get() == 3
     scene = usd.load_scene(str(out / "adaptive.usda"), resolution=SIZE)
-    aa = scene.integrator().aa
-    assert (aa.mode, aa.max_level) == ("adaptive", 3) and np.allclose(aa.threshold, 0.1)
+    pattern = scene.integrator().pattern
+    assert (pattern.name, pattern.max_level) == ("adaptive", 3) and np.allclose(pattern.threshold, 0.1)
     image = np.array(mi.render(scene))[..., :3]
     engine = layer(read_exr(out / "aa_ADAPTIVE_fine.exr"), "Combined", "RGB")
     assert mean_relative_error(image, engine) < 0.01
 
 
-# Blender's exporter writes perspective cameras only (REFERENCES 5), so there is no orthographic case.
+# Blender's exporter writes perspective cameras only (docs/blender.md, 'Exporter: cameras'), so there is
+# no orthographic case.
 @pytest.mark.parametrize("projection", ["persp", "portrait"])
 def test_writer_and_blender_exporter_give_the_same_depth(main_job, projection):
     out = Path(main_job["_out"])
