@@ -3,7 +3,8 @@
 ``import whitted_plugin`` registers the ``whitted`` integrator and the ``whitted_bsdf`` BSDF for
 the active Mitsuba variant, and does nothing else. When no variant is set it asks Dr.Jit which
 backend it has (:mod:`whitted_plugin.backend`) and sets ``cuda_ad_rgb`` on a CUDA device, else
-``llvm_ad_rgb``; where neither can run (no libLLVM >= 16, no GPU) the import raises
+``llvm_ad_rgb``; where neither can run (no libLLVM >= 16, no GPU) it sets none and keeps the
+reason in :data:`backend_problem`, and :func:`set_variant` raises
 :class:`~whitted_plugin.backend.BackendError` with what to install. After ``mi.set_variant(...)``
 call :func:`register` again, or use :func:`set_variant`.
 """
@@ -34,8 +35,17 @@ def set_variant(variant: str | None = None) -> str:
     return variant
 
 
+#: Why no variant could be chosen at import (``None`` when one was). Importing never fails because of
+#: the machine, so that ``whitted info`` (which needs no variant) runs anywhere and ``whitted render``
+#: reports the problem in one line; :func:`set_variant` and :func:`register` raise it as
+#: :class:`~whitted_plugin.backend.BackendError`.
+backend_problem: str | None = None
+
 if mi.variant() is None:
-    set_variant()
+    try:
+        set_variant()
+    except backend.BackendError as e:
+        backend_problem = str(e)
 else:
     register()
 

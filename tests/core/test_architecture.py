@@ -148,14 +148,30 @@ def test_libllvm_15_is_refused_with_what_to_install_instead_of_aborting(set_firs
 
 
 # (BackendError cannot be imported first: importing any part of the package runs the import tested.)
+# Without a variant the import itself succeeds and keeps the reason; set_variant() raises it.
 _TRY_IMPORT = """
 try:
     import whitted_plugin
+    assert (whitted_plugin.backend_problem is None) == (mi.variant() is not None)
+    whitted_plugin.set_variant()
 except Exception as e:
     print("refused:", type(e).__name__, e)
 else:
     print("imported", mi.variant())
 """
+
+
+@pytest.mark.skipif(not Path(OLD_LLVM).exists(), reason=f"needs an old libLLVM at {OLD_LLVM}")
+def test_the_cli_reports_a_missing_backend_in_one_line_and_info_still_reads():
+    env = {**os.environ, "DRJIT_LIBLLVM_PATH": OLD_LLVM}
+    scene = str(ROOT / "usd_scenes" / "whitted_1980.usda")
+    cli = [sys.executable, "-m", "whitted_plugin.cli.main"]
+    r = subprocess.run([*cli, "render", scene, "-o", "/tmp/never-written.png"], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "libLLVM 15" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    r = subprocess.run([*cli, "info", scene], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0 and "cameras (1)" in r.stdout, r.stdout + r.stderr
 
 
 def test_a_missing_libllvm_is_explained():

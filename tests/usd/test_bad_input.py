@@ -23,9 +23,9 @@ def Sphere "ball" {}
 
 
 def _warnings(path, kind=None):
-    t = usd.translate(path, resolution=(16, 12))
-    mi.render(usd.build(t), spp=1)  # and it still renders
-    return [w for w in t.report.warnings if kind is None or w.kind == kind]
+    spec = usd.read(path, resolution=(16, 12))
+    mi.render(usd.load_scene(spec), spp=1)  # and it still renders
+    return [w for w in spec.report.warnings if kind is None or w.kind == kind]
 
 
 def test_not_usd(tmp_path):
@@ -79,15 +79,11 @@ def Material "m"
     path = write_usda("tex.usda", body)
     ws = _warnings(path, "texture")
     assert ws[0].prim == "/m/tex" and "no_such_texture.png" in ws[0].message
-    from pxr import UsdShade
+    from whitted_plugin.usd.specs import TextureSpec
 
-    from whitted_plugin.usd.materials import MaterialTranslator
-
-    t = usd.translate(path)
-    material = MaterialTranslator(t.context).translate(UsdShade.Material(t.context.stage.GetPrimAtPath("/m")))
-    texture = material.bsdf["diffuse_reflectance"]
-    assert texture["type"] == "bitmap"
-    assert np.allclose(np.array(texture["bitmap"]).reshape(-1), [0.1, 0.7, 0.2])  # the fallback colour
+    texture = usd.read(path).materials["/m"].bsdf["diffuse_reflectance"]
+    assert isinstance(texture, TextureSpec) and texture.image.source[1] is None  # no file: the fallback
+    assert np.allclose(texture.image.pixels.reshape(-1), [0.1, 0.7, 0.2])  # the fallback colour
 
 
 @pytest.mark.parametrize("points,what", [
@@ -145,9 +141,9 @@ def Cube "box" (prepend apiSchemas = ["MaterialBindingAPI"])
     rel material:binding = </mx>
 }
 """
-    t = usd.translate(write_usda("u.usda", body))
-    kinds = sorted((w.kind, w.prim) for w in t.report.warnings)
+    spec = usd.read(write_usda("u.usda", body))
+    kinds = sorted((w.kind, w.prim) for w in spec.report.warnings)
     assert ("unsupported", "/hair") in kinds and ("unsupported", "/dust") in kinds
     assert ("material", "/mx") in kinds
     assert len(kinds) == len(set(kinds))
-    assert any(m.startswith("/box") for m in t.report.meshes)
+    assert any(m.startswith("/box") for m in spec.report.meshes)

@@ -14,7 +14,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import UsageError
+from .errors import UsageError, use_variant
 
 
 def add_parser(sub) -> None:
@@ -76,12 +76,7 @@ def _write_json(path: Path, results: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     out, folder = _check_output(args.json, args.plots)
 
-    import whitted_plugin
-
-    try:
-        whitted_plugin.set_variant(args.variant)
-    except (ValueError, AttributeError, ImportError, RuntimeError) as e:
-        raise UsageError(f"cannot use variant {args.variant!r}: {e}") from None
+    use_variant(args.variant)
 
     from ..bench import runner
 

@@ -1,20 +1,28 @@
-"""``whitted info SCENE``: what a USD scene translates to (cameras, lights, meshes, materials,
-instances) and every warning, without rendering it."""
+"""``whitted info SCENE [--json]``: what a USD scene is read as (cameras, lights, meshes, materials,
+instances, integrator settings) and every warning, without rendering it.
+
+Only the reader runs (:func:`whitted_plugin.usd.read`): no Mitsuba variant is set and nothing of
+Mitsuba or Dr.Jit is imported here, so what Mitsuba itself would refuse when the scene is built is
+not checked beyond what the reader checks statically (e.g. a BSDF parameter out of range).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 
-from ..scene_io import USD_SUFFIXES, SceneError
+from .errors import UsageError
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("info", help="list what a USD scene translates to, and every warning",
-                       description="Translate a USD scene and list its cameras, lights, meshes, materials, "
-                                   "instances and warnings (nothing is rendered).")
+    p = sub.add_parser("info", help="list what a USD scene is read as, and every warning",
+                       description="Read a USD scene and list its cameras, lights, meshes, materials, "
+                                   "instances, integrator settings and warnings (nothing is rendered, no "
+                                   "Mitsuba variant is needed).")
     p.add_argument("scene", help="USD scene file (.usd, .usda, .usdc, .usdz)")
     p.add_argument("--camera", metavar="PRIM_PATH", help="USD camera prim to check")
     p.add_argument("--frame", type=float, help="USD time code to read")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(run=run)
 
 
@@ -22,37 +30,77 @@ def run(args: argparse.Namespace) -> int:
     import logging
     from pathlib import Path
 
-    from .main import UsageError
-
-    path = Path(args.scene)
-    if path.suffix.lower() not in USD_SUFFIXES:
-        raise UsageError(f"'{path}': 'whitted info' reads USD scenes ({', '.join(USD_SUFFIXES)})")
-    import whitted_plugin  # noqa: F401  (sets the variant: meshes and BSDFs are built while translating)
-
     from .. import usd
 
+    path = Path(args.scene)
+    if path.suffix.lower() not in usd.SUFFIXES:
+        raise UsageError(f"'{path}': 'whitted info' reads USD scenes ({', '.join(usd.SUFFIXES)})")
     logging.getLogger("whitted_plugin.usd").setLevel(logging.ERROR)  # listed below instead
     try:
-        t = usd.translate(path, frame=args.frame, camera=args.camera)
-        usd.build(t)  # what Mitsuba rejects is an error here too
-    except SceneError as e:
+        spec = usd.read(path, frame=args.frame, camera=args.camera)
+    except usd.UsdSceneError as e:
         raise UsageError(str(e)) from None
-    r, ctx = t.report, t.context
-    time = "default" if ctx.time.IsDefault() else f"{ctx.time.GetValue():g}"
-    sensor = t.scene["sensor"]
-    film = sensor["film"]
-    print(f"{path}: upAxis {ctx.up_axis}, metersPerUnit {ctx.meters_per_unit:g}, time {time}, "
-          f"{sensor['type']} camera, {film['width']}x{film['height']}")
+    if args.json:
+        print(json.dumps(info_json(spec), indent=1))
+    else:
+        print(info_text(spec))
+    return 0
+
+
+def info_json(spec) -> dict:
+    """What ``whitted info --json`` prints."""
+    r = spec.report
+    c = spec.camera
+    return {
+        "file": spec.file,
+        "upAxis": spec.up_axis,
+        "metersPerUnit": spec.meters_per_unit,
+        "time": spec.time,
+        "camera": {"prim": c.prim, "projection": c.projection, "fov": c.fov, "fov_axis": c.fov_axis,
+                   "near_clip": c.near_clip, "far_clip": c.far_clip},
+        "resolution": [c.width, c.height],
+        "cameras": list(spec.cameras),
+        "lights": [{"id": light.name, "prim": light.prim, "kind": light.kind, "type": light.type}
+                   for light in spec.lights]
+        + [{"id": s.name, "prim": s.prim, "kind": "emissive shape", "type": "area"}
+           for s in spec.shapes() if s.emitter is not None],
+        "meshes": [{"name": s.prim, "id": s.name, "triangles": getattr(s, "triangles", None),
+                    "shape": "mesh" if hasattr(s, "faces") else "sphere", "material": s.material}
+                   for s in spec.shapes()],
+        "materials": list(r.materials),
+        "instances": list(r.instances),
+        "integrator": {k: list(v) if isinstance(v, tuple) else v for k, v in spec.integrator.items()},
+        "spp": spec.spp,
+        "notes": list(r.notes),
+        "warnings": [{"kind": w.kind, "prim": w.prim, "message": w.message} for w in r.warnings],
+    }
+
+
+def info_text(spec) -> str:
+    """What ``whitted info`` prints."""
+    r = spec.report
+    c = spec.camera
+    time = "default" if spec.time is None else f"{spec.time:g}"
+    lines = [f"{spec.file}: upAxis {spec.up_axis}, metersPerUnit {spec.meters_per_unit:g}, time {time}, "
+             f"{c.projection} camera, {c.width}x{c.height}, spp {spec.spp}"]
     sections = [("cameras", r.cameras), ("lights", r.lights), ("meshes", r.meshes), ("materials", r.materials),
                 ("instances", r.instances)]
     for title, items in sections:
-        print(f"{title} ({len(items)}):")
-        for item in items:
-            print(f"  {item}")
-    print(f"notes ({len(r.notes)}):")
-    for n in r.notes:
-        print(f"  {n}")
-    print(f"warnings ({len(r.warnings)}):")
-    for w in r.warnings:
-        print(f"  [{w.kind}] {w}")
-    return 0
+        lines.append(f"{title} ({len(items)}):")
+        lines += [f"  {item}" for item in items]
+    settings = spec.integrator
+    lines.append(f"integrator settings ({len(settings)}):")
+    lines += [f"  {k} = {_text(v)}" for k, v in settings.items()]
+    lines.append(f"notes ({len(r.notes)}):")
+    lines += [f"  {n}" for n in r.notes]
+    lines.append(f"warnings ({len(r.warnings)}):")
+    lines += [f"  [{w.kind}] {w}" for w in r.warnings]
+    return "\n".join(lines)
+
+
+def _text(v) -> str:
+    if isinstance(v, tuple):
+        return ", ".join(f"{x:g}" if isinstance(x, float) else str(x) for x in v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return f"{v:g}" if isinstance(v, float) else str(v)

@@ -11,7 +11,7 @@ import time
 from .. import settings
 from ..errors import RenderCancelled
 from ..scene_io import LoadOptions, SceneError, load_scene
-from .errors import UsageError
+from .errors import UsageError, use_variant
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -74,14 +74,9 @@ def run(args: argparse.Namespace) -> int:
 
     import drjit as dr
 
-    import whitted_plugin
-
     from ..integrators.film import channel_names
 
-    try:
-        variant = whitted_plugin.set_variant(args.variant)
-    except (ValueError, AttributeError, ImportError, RuntimeError) as e:
-        raise UsageError(f"cannot use variant {args.variant!r}: {e}") from None
+    variant = use_variant(args.variant)
 
     options = LoadOptions(integrator=settings.to_mitsuba(overrides), resolution=args.resolution, camera=args.camera,
                           frame=args.frame)

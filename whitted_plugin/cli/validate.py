@@ -36,7 +36,7 @@ def _select(cases, names):
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .errors import UsageError
+    from .errors import UsageError, use_variant
 
     if args.report is not None:
         folder = Path(args.report)
@@ -45,12 +45,7 @@ def run(args: argparse.Namespace) -> int:
         if not (folder if folder.exists() else folder.parent if str(folder.parent) else Path(".")).exists():
             raise UsageError(f"cannot write the report to '{folder}': its parent folder does not exist")
 
-    import whitted_plugin
-
-    try:
-        whitted_plugin.set_variant(args.variant)
-    except (ValueError, AttributeError, ImportError, RuntimeError) as e:
-        raise UsageError(f"cannot use variant {args.variant!r}: {e}") from None
+    use_variant(args.variant)
 
     # The repository's validation/ folder, installed as whitted_plugin.validation (setup.py).
     from whitted_plugin.validation.case import SUITES as QUALITIES

@@ -1,4 +1,4 @@
-"""Cameras: ``UsdGeom.Camera`` to Mitsuba ``perspective`` / ``orthographic`` sensors.
+"""Cameras: ``UsdGeom.Camera`` to a :class:`~.specs.CameraSpec` (Mitsuba ``perspective`` / ``orthographic``).
 
 USD cameras look down their local -Z with +X to the right of the image and +Y up. Mitsuba's look
 down +Z and put camera-space +X on the image's left, so the sensor frame is the USD camera frame
@@ -18,6 +18,7 @@ import math
 import numpy as np
 from pxr import Gf, Usd, UsdGeom, UsdRender
 
+from .specs import CameraSpec, matrix
 from .stage import Context, rigid
 
 DEFAULT_WIDTH = 640
@@ -62,8 +63,8 @@ def fit_aperture(h_ap: float, v_ap: float, aspect: float) -> tuple[float, float]
     return h_ap, h_ap / aspect
 
 
-def sensor_dict(ctx: Context, prim: Usd.Prim, resolution: tuple[int, int] | None, spp: int) -> dict:
-    """The Mitsuba sensor for a ``UsdGeom.Camera`` prim, with its film and sampler."""
+def camera_spec(ctx: Context, prim: Usd.Prim, resolution: tuple[int, int] | None) -> CameraSpec:
+    """The sensor of a ``UsdGeom.Camera`` prim."""
     gf: Gf.Camera = UsdGeom.Camera(prim).GetCamera(ctx.time)
     h_ap, v_ap = float(gf.horizontalAperture), float(gf.verticalAperture)
     if not (h_ap > 0 and v_ap > 0 and np.isfinite(h_ap) and np.isfinite(v_ap)):
@@ -81,6 +82,8 @@ def sensor_dict(ctx: Context, prim: Usd.Prim, resolution: tuple[int, int] | None
     if not far > near:
         ctx.warn("camera", prim, f"clipping range ({near}, {far}) is empty; using (near, 1e6 near)")
         far = near * 1e6
+    common = {"prim": str(prim.GetPath()), "near_clip": near, "far_clip": far, "width": int(width),
+              "height": int(height)}
     if gf.projection == Gf.Camera.Orthographic:
         # Offsets move the window in the camera plane; the window is in tenths of a scene unit.
         shift = np.eye(4)
@@ -89,43 +92,23 @@ def sensor_dict(ctx: Context, prim: Usd.Prim, resolution: tuple[int, int] | None
         half_w = h_eff / 20 * mpu
         # Mitsuba's orthographic window is [-sx, sx] x [-sy / aspect, sy / aspect].
         to_world = frame @ shift @ FLIP @ np.diag([half_w, half_w, 1.0, 1.0])
-        sensor = {"type": "orthographic"}
-    else:
-        focal = float(gf.focalLength)
-        if not focal > 0:
-            ctx.warn("camera", prim, f"focalLength {focal} is not positive; using 50")
-            focal = 50.0
-        sensor = {
-            "type": "perspective",
-            "fov_axis": "x",
-            "fov": math.degrees(2 * math.atan(h_eff / (2 * focal))),
-            # Mitsuba's offsets are fractions of the film; its +x is image right, +y image down.
-            "principal_point_offset_x": float(gf.horizontalApertureOffset) / h_eff,
-            "principal_point_offset_y": -float(gf.verticalApertureOffset) / v_eff,
-        }
-        to_world = frame @ FLIP
-        if gf.fStop > 0 and gf.focusDistance > 0:
-            ctx.warn("camera", prim, "depth of field (fStop, focusDistance) is ignored: a pinhole camera renders")
-    import mitsuba as mi
-
-    sensor.update({
-        "to_world": mi.ScalarTransform4f(to_world.tolist()),
-        "near_clip": near,
-        "far_clip": far,
-        "film": film_dict(width, height),
-        "sampler": {"type": "independent", "sample_count": int(spp)},
-    })
-    return sensor
+        return CameraSpec(projection="orthographic", to_world=matrix(to_world), **common)
+    focal = float(gf.focalLength)
+    if not focal > 0:
+        ctx.warn("camera", prim, f"focalLength {focal} is not positive; using 50")
+        focal = 50.0
+    if gf.fStop > 0 and gf.focusDistance > 0:
+        ctx.warn("camera", prim, "depth of field (fStop, focusDistance) is ignored: a pinhole camera renders")
+    return CameraSpec(
+        projection="perspective", to_world=matrix(frame @ FLIP),
+        fov=math.degrees(2 * math.atan(h_eff / (2 * focal))), fov_axis="x",
+        # Mitsuba's offsets are fractions of the film; its +x is image right, +y image down.
+        principal_point=(float(gf.horizontalApertureOffset) / h_eff, -float(gf.verticalApertureOffset) / v_eff),
+        **common)
 
 
-def film_dict(width: int, height: int) -> dict:
-    return {"type": "hdrfilm", "width": int(width), "height": int(height), "rfilter": {"type": "box"}}
-
-
-def default_sensor(ctx: Context, bounds: Gf.Range3d, resolution: tuple[int, int] | None, spp: int) -> dict:
+def default_camera(ctx: Context, bounds: Gf.Range3d, resolution: tuple[int, int] | None) -> CameraSpec:
     """A perspective camera framing ``bounds`` (world, scene units) from the front, a little above."""
-    import mitsuba as mi
-
     width, height = resolution or (DEFAULT_WIDTH, round(DEFAULT_WIDTH * 3 / 4))
     mpu = ctx.meters_per_unit
     if bounds.IsEmpty():
@@ -143,13 +126,21 @@ def default_sensor(ctx: Context, bounds: Gf.Range3d, resolution: tuple[int, int]
     dist = radius / math.sin(half) * 1.05
     origin = (center + view * dist) * mpu
     target = center * mpu
-    return {
-        "type": "perspective",
-        "fov_axis": "smaller",
-        "fov": fov,
-        "to_world": mi.ScalarTransform4f().look_at(origin.tolist(), target.tolist(), up.tolist()),
-        "near_clip": max(dist - radius, dist * 1e-3) * mpu * 0.5,
-        "far_clip": (dist + radius) * mpu * 2,
-        "film": film_dict(width, height),
-        "sampler": {"type": "independent", "sample_count": int(spp)},
-    }
+    return CameraSpec(
+        prim=None, projection="perspective", to_world=matrix(look_at(origin, target, up)),
+        near_clip=max(dist - radius, dist * 1e-3) * mpu * 0.5, far_clip=(dist + radius) * mpu * 2,
+        width=int(width), height=int(height), fov=fov, fov_axis="smaller",
+        look_at=(tuple(origin.tolist()), tuple(target.tolist()), tuple(up.tolist())))
+
+
+def look_at(origin, target, up) -> np.ndarray:
+    """Mitsuba's ``Transform4f.look_at``: columns left, up, forward, origin."""
+    origin, target, up = (np.asarray(v, dtype=np.float64) for v in (origin, target, up))
+    d = target - origin
+    d /= np.linalg.norm(d)
+    left = np.cross(up, d)
+    left /= np.linalg.norm(left)
+    new_up = np.cross(d, left)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = left, new_up, d, origin
+    return m

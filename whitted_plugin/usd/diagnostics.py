@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
-from ..scene_io import SceneError
+from ..errors import SceneError
 
 log = logging.getLogger("whitted_plugin.usd")
 
@@ -37,7 +37,9 @@ class Warning_:
 
 @dataclass
 class Report:
-    """What a translation produced, for ``whitted info``: one list per kind, and every warning."""
+    """What a read produced, for ``whitted info``: one line per camera, light, mesh, material and
+    instance, every warning, and the notes (facts worth telling). The builder adds its own warnings
+    (a BSDF Mitsuba refuses) to the report of the spec it builds."""
 
     file: str
     cameras: list[str] = field(default_factory=list)
@@ -63,3 +65,9 @@ class Report:
     def note(self, message: str) -> None:
         self.notes.append(message)
         log.warning("whitted: note: %s: %s", self.file, message)
+
+    def to_json(self) -> dict:
+        return {"file": self.file, "cameras": list(self.cameras), "lights": list(self.lights),
+                "meshes": list(self.meshes), "materials": list(self.materials), "instances": list(self.instances),
+                "notes": list(self.notes),
+                "warnings": [{"kind": w.kind, "prim": w.prim, "message": w.message} for w in self.warnings]}

@@ -1,27 +1,39 @@
-"""The driver: walks the composed stage and asks each translator for Mitsuba dictionaries.
+"""The driver: walks the composed stage and asks each translator for the specs of its prims.
 
 Order of work: open the stage (units, up axis, time), walk it with the default predicate (active,
 loaded, defined, not abstract), pruning invisible prims, proxy and guide purposes, materials and
 render prims; gprims go to :mod:`.geometry` with their bound material from :mod:`.materials`,
 lights to :mod:`.lights`, instances and point instancers to :mod:`.instancing`; then the camera
-(the one asked for, else the render settings', else the first, else one framing the bounds)
-and the integrator (the caller's, over the stage's ``whitted:*`` settings).
+(the one asked for, else the render settings', else the first, else one framing the bounds) and
+the stage's ``whitted:*`` integrator settings. The result is a :class:`~.specs.StageSpec`, plain
+data: nothing here needs Mitsuba (:mod:`.build` makes the Mitsuba scene from it).
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pxr import Usd, UsdGeom, UsdLux, UsdShade
 
+from ..settings import SettingError, from_usd
 from . import camera as cam
 from . import geometry as geo
 from . import instancing, lights
 from .diagnostics import Report, UsdSceneError
-from .materials import Material, MaterialTranslator, display_color_material
+from .materials import MaterialTranslator, display_color_material, rgb
+from .specs import (
+    InstanceSpec,
+    LightSpec,
+    MaterialSpec,
+    MeshSpec,
+    PointInstancerSpec,
+    ShapeGroupSpec,
+    SphereSpec,
+    StageSpec,
+    matrix,
+)
 from .stage import Context, is_rendered, make_context, open_stage
 
 IMPLICIT = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1", "Plane")
@@ -29,33 +41,21 @@ UNSUPPORTED = ("BasisCurves", "NurbsCurves", "HermiteCurves", "Points", "NurbsPa
                "OpenVDBAsset", "Field3DAsset", "GeometryLight", "PortalLight", "PluginLight")
 SKIPPED = ("Material", "Shader", "NodeGraph", "RenderSettings", "RenderProduct", "RenderVar", "RenderPass",
            "GeomSubset")
-INTEGRATOR_SETTINGS = {  # whitted:* attribute -> (integrator parameter, type)
-    "max_depth": int, "shading": str, "ambient": "rgb", "shadows": str, "area_samples": int,
-    "hide_emitters": bool, "aa": str, "aa_grid": int, "aa_threshold": "rgb", "aa_max_level": int,
-    "min_weight": float,
-}
 DEFAULT_SPP = 4
 
 
-@dataclass
-class Translation:
-    scene: dict
-    report: Report
-    context: Context
-
-
-class _Builder:
+class _Reader:
     def __init__(self, ctx: Context):
         self.ctx = ctx
-        self.materials = MaterialTranslator(ctx)
-        self.scene: dict = {"type": "scene"}
-        self.bsdfs: dict = {}
+        self.translator = MaterialTranslator(ctx)
+        self.items: list = []  # the scene, in stage order
+        self.materials: dict[str, MaterialSpec] = {}
         self.groups: dict = {}
         self.names: set = set()
         self.cameras: list[Usd.Prim] = []
         self.environment = None
 
-    # --- naming and BSDFs -----------------------------------------------------------------------
+    # --- naming and materials -------------------------------------------------------------------
 
     def name(self, base: str) -> str:
         n = re.sub(r"[^A-Za-z0-9_]", "_", base).strip("_") or "prim"
@@ -66,25 +66,23 @@ class _Builder:
         self.names.add(out)
         return out
 
-    def bsdf(self, mat: Material, double_sided: bool):
-        import mitsuba as mi
+    def material_key(self, mat: MaterialSpec) -> str:
+        """The key of ``mat`` in the spec's materials: the material's path, or a displayColor name
+        that says the colour."""
+        if mat.name != "displayColor":
+            key = mat.name
+        else:
+            d = mat.bsdf["diffuse_reflectance"]
+            key = "displayColor(vertex)" if mat.uses_vertex_color else \
+                "displayColor(" + ", ".join(f"{c:.9g}" for c in d["value"]) + ")"
+        self.materials.setdefault(key, mat)
+        return key
 
-        two = double_sided and not mat.transmissive
-        key = (mat.name, repr(mat.bsdf) if mat.name == "displayColor" else "", two)
-        if key not in self.bsdfs:
-            d = {"type": "twosided", "bsdf": mat.bsdf} if two else mat.bsdf
-            try:
-                self.bsdfs[key] = mi.load_dict(d)
-            except RuntimeError as e:
-                self.ctx.warn("material", mat.name, f"cannot be built ({str(e).splitlines()[-1][:200]}); grey used")
-                self.bsdfs[key] = mi.load_dict(display_color_material(None, False).bsdf)
-        return self.bsdfs[key]
-
-    def material_for(self, prim: Usd.Prim, bound_from: Usd.Prim | None = None) -> Material | None:
+    def material_for(self, prim: Usd.Prim, bound_from: Usd.Prim | None = None) -> MaterialSpec | None:
         mat = UsdShade.MaterialBindingAPI(bound_from or prim).ComputeBoundMaterial()[0]
         if not mat:
             return None
-        m = self.materials.translate(mat)
+        m = self.translator.translate(mat)
         if m is not None:
             report = self.ctx.report
             if m.name not in report.materials:
@@ -93,9 +91,9 @@ class _Builder:
 
     # --- the walk -------------------------------------------------------------------------------
 
-    def walk(self, root: Usd.Prim, into: dict, origin: Usd.Prim | None = None, proxies: bool = False) -> None:
-        """Translate ``root``'s subtree into ``into`` (the scene, or a shape group when ``origin``
-        gives the prototype root its transforms are relative to)."""
+    def walk(self, root: Usd.Prim, into: list, origin: Usd.Prim | None = None, proxies: bool = False) -> None:
+        """Read ``root``'s subtree into ``into`` (the scene's items, or a shape group's shapes when
+        ``origin`` gives the prototype root its transforms are relative to)."""
         ctx = self.ctx
         pred = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate) if proxies else Usd.PrimDefaultPredicate
         it = iter(Usd.PrimRange(root, pred))
@@ -139,10 +137,10 @@ class _Builder:
             elif prim.IsA(UsdGeom.Gprim):
                 ctx.warn("unsupported", prim, f"{kind} prims are not supported; skipped")
 
-    def gprim(self, prim: Usd.Prim, into: dict, origin: Usd.Prim | None) -> None:
+    def gprim(self, prim: Usd.Prim, into: list, origin: Usd.Prim | None) -> None:
         ctx = self.ctx
-        matrix = ctx.world(prim) if origin is None else ctx.relative(prim, origin)
-        if not np.isfinite(matrix).all() or abs(np.linalg.det(matrix[:3, :3])) < 1e-300:
+        matrix_ = ctx.world(prim) if origin is None else ctx.relative(prim, origin)
+        if not np.isfinite(matrix_).all() or abs(np.linalg.det(matrix_[:3, :3])) < 1e-300:
             ctx.warn("xform", prim, "transform is singular or not finite; skipped")
             return
         double_sided = bool(UsdGeom.Gprim(prim).GetDoubleSidedAttr().Get())
@@ -150,14 +148,14 @@ class _Builder:
         emissive_light = prim.HasAPI(UsdLux.LightAPI) or prim.HasAPI(UsdLux.MeshLightAPI)
         kind = prim.GetTypeName()
         path = str(prim.GetPath())
-        if (kind == "Sphere" and not prim.HasAPI(UsdShade.MaterialBindingAPI)) or kind == "Sphere":
-            d = geo.sphere_dict(ctx, prim, matrix)
+        if kind == "Sphere":
+            d = geo.sphere_dict(ctx, prim, matrix_)
             if d is not None:
                 m = mat or self._display(prim, None, False)
-                d["bsdf"] = self.bsdf(m, double_sided)
                 r = d["radius"]
-                self._emission(prim, d, m, 4 * np.pi * r * r, origin, emissive_light)
-                into[self.name(path)] = d
+                emitter = self._emission(prim, m, 4 * np.pi * r * r, origin, emissive_light)
+                into.append(SphereSpec(self.name(path), path, tuple(d["center"]), r, self.material_key(m),
+                                       double_sided, emitter))
                 ctx.report.meshes.append(f"{path} (analytic sphere)")
                 return
             ctx.warn("sphere", prim, "non-uniformly scaled Sphere is tessellated")
@@ -171,8 +169,7 @@ class _Builder:
             parts_arrays = geo.implicit_arrays(ctx, prim)
             color = geo.color_primvar(ctx, prim)
             for a in parts_arrays:
-                if (color is not None and color.interpolation in ("constant",)) or (color is not None and \
-                        len(color.values) == 1):
+                if color is not None and (color.interpolation == "constant" or len(color.values) == 1):
                     a.color = geo.Primvar(color.values[:1], "constant")
                 elif color is not None and color.interpolation == "uniform" and len(color.values) == len(a.counts):
                     a.color = color
@@ -185,7 +182,7 @@ class _Builder:
                 mats = [self.material_for(s) or mat for _, s in subsets] + [mat]
             else:
                 groups, mats = None, [mat]
-            parts = geo.triangulate(ctx, prim, a, matrix, groups)
+            parts = geo.triangulate(ctx, prim, a, matrix_, groups)
             for tm, m in zip(parts, mats, strict=True):
                 if tm is None:
                     continue
@@ -195,24 +192,19 @@ class _Builder:
                 area = float(np.linalg.norm(np.cross(tm.positions[tm.faces[:, 1]] - tm.positions[tm.faces[:, 0]],
                                                      tm.positions[tm.faces[:, 2]] - tm.positions[tm.faces[:, 0]]),
                                             axis=1).sum() / 2)
-                d = {}
-                self._emission(prim, d, m, area, origin, emissive_light)
-                emitter = None
-                if "emitter" in d:
-                    import mitsuba as mi
-
-                    emitter = mi.load_dict(d["emitter"])
-                name = self.name(path)
-                into[name] = geo.to_mitsuba(name, tm, self.bsdf(m, double_sided), emitter)
+                emitter = self._emission(prim, m, area, origin, emissive_light)
+                into.append(MeshSpec(self.name(path), path, tm.positions, tm.faces, tm.normals, tm.texcoords,
+                                     tm.colors, self.material_key(m), double_sided, emitter))
                 ctx.report.meshes.append(f"{path} ({len(tm.faces)} triangles)")
 
-    def _display(self, prim, color: geo.Primvar | None, per_vertex: bool) -> Material:
+    def _display(self, prim, color: geo.Primvar | None, per_vertex: bool) -> MaterialSpec:
         if color is None:
             color = geo.color_primvar(self.ctx, prim)
         c = tuple(float(x) for x in color.values[0][:3]) if color is not None and not per_vertex else None
         return display_color_material(c, per_vertex)
 
-    def _emission(self, prim, d: dict, m: Material, area: float, origin, emissive_light: bool) -> None:
+    def _emission(self, prim, m: MaterialSpec, area: float, origin, emissive_light: bool) -> dict | None:
+        """The area emitter of a gprim (its MeshLightAPI, else its material's emission), or ``None``."""
         radiance = None
         if emissive_light:
             radiance = lights.mesh_light_radiance(self.ctx, prim, area)
@@ -220,13 +212,13 @@ class _Builder:
         elif m.emission is not None:
             radiance = m.emission
         if radiance is None:
-            return
+            return None
         if origin is not None:
             self.ctx.warn("emission", prim, "emission inside an instance prototype is not supported; dropped")
-            return
-        d["emitter"] = {"type": "area", "radiance": radiance}
+            return None
         if not emissive_light:
             self.ctx.report.lights.append(f"{prim.GetPath()} (emissive material {m.name})")
+        return {"type": "area", "radiance": radiance}
 
     def light(self, prim: Usd.Prim) -> None:
         ctx = self.ctx
@@ -243,28 +235,25 @@ class _Builder:
                                             f"{self.environment} is used)")
                     continue
                 self.environment = str(prim.GetPath())
-            self.scene[name] = d
+            self.items.append(LightSpec(name, str(prim.GetPath()), kind, d))
             ctx.report.lights.append(f"{prim.GetPath()} ({prim.GetTypeName()} -> {d['type']})")
 
     def instance(self, prim: Usd.Prim) -> None:
         key = instancing.instance_key(prim)
         if key not in self.groups:
-            group = {"type": "shapegroup"}
-            self.walk(prim, group, origin=prim, proxies=True)
+            shapes: list = []
+            self.walk(prim, shapes, origin=prim, proxies=True)
             gid = self.name("group_" + key[0])
-            self.groups[key] = gid if len(group) > 1 else None
-            if len(group) > 1:
-                self.scene[gid] = group
+            self.groups[key] = gid if shapes else None
+            if shapes:
+                self.items.append(ShapeGroupSpec(gid, key[0], shapes))
         self._lights_in(prim)
         gid = self.groups[key]
         if gid is None:
             return
-        import mitsuba as mi
-
-        self.scene[self.name(str(prim.GetPath()))] = {
-            "type": "instance", "shapegroup": {"type": "ref", "id": gid},
-            "to_world": mi.ScalarTransform4f(self.ctx.world(prim).tolist())}
-        self.ctx.report.instances.append(f"{prim.GetPath()} -> {key[0]}")
+        path = str(prim.GetPath())
+        self.items.append(InstanceSpec(self.name(path), path, gid, matrix(self.ctx.world(prim))))
+        self.ctx.report.instances.append(f"{path} -> {key[0]}")
 
     def _lights_in(self, prim: Usd.Prim) -> None:
         it = iter(Usd.PrimRange(prim, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
@@ -275,64 +264,71 @@ class _Builder:
                 self.light(p)
 
     def point_instancer(self, prim: Usd.Prim) -> None:
-        import mitsuba as mi
-
         protos, instances = instancing.point_instances(self.ctx, prim)
-        gids = {}
+        gids, groups = {}, []
         for j, proto in enumerate(protos):
             if not proto:
                 continue
-            group = {"type": "shapegroup"}
-            self.walk(proto, group, origin=proto, proxies=True)
-            if len(group) > 1:
+            shapes: list = []
+            self.walk(proto, shapes, origin=proto, proxies=True)
+            if shapes:
                 gids[j] = self.name(f"group_{proto.GetPath()}")
-                self.scene[gids[j]] = group
-        count = 0
+                groups.append(ShapeGroupSpec(gids[j], str(proto.GetPath()), shapes))
+        names, group_of, matrices = [], [], []
         for j, m in instances:
             if j in gids:
-                self.scene[self.name(f"{prim.GetPath()}_{count}")] = {
-                    "type": "instance", "shapegroup": {"type": "ref", "id": gids[j]},
-                    "to_world": mi.ScalarTransform4f(m.tolist())}
-                count += 1
-        self.ctx.report.instances.append(f"{prim.GetPath()} (PointInstancer: {count} instances of "
+                names.append(self.name(f"{prim.GetPath()}_{len(names)}"))
+                group_of.append(gids[j])
+                matrices.append(m)
+        self.items.append(PointInstancerSpec(str(prim.GetPath()), groups, names, group_of,
+                                             np.array(matrices, dtype=np.float64).reshape(-1, 4, 4)))
+        self.ctx.report.instances.append(f"{prim.GetPath()} (PointInstancer: {len(names)} instances of "
                                          f"{len(gids)} prototypes)")
 
 
-def translate(path, *, frame=None, camera=None, resolution=None, integrator=None) -> Translation:
-    """Translate a USD file into a Mitsuba scene dictionary and a :class:`Report`."""
+def read(path, *, frame=None, camera=None, resolution=None) -> StageSpec:
+    """Read a USD file into a :class:`~.specs.StageSpec` (no Mitsuba needed).
+
+    A user mistake (not a USD file, a camera that does not exist, a bad ``whitted:*`` value) is a
+    :class:`UsdSceneError` naming the file (and the prim); everything else is a warning in the
+    spec's report.
+    """
     path = Path(path)
     if not path.is_file():
         raise UsdSceneError(path, "no such file")
     stage = open_stage(path)
     report = Report(str(path))
     ctx = make_context(path, stage, frame, report)
-    b = _Builder(ctx)
-    b.walk(stage.GetPseudoRoot(), b.scene)
-    report.cameras = [str(c.GetPath()) for c in b.cameras]
+    r = _Reader(ctx)
+    r.walk(stage.GetPseudoRoot(), r.items)
+    report.cameras = [str(c.GetPath()) for c in r.cameras]
     settings = cam.render_settings(ctx)
     if resolution is None:
         resolution = cam.settings_resolution(settings)
-    spp = int(_setting(ctx, settings, "spp") or DEFAULT_SPP)
+    spp = _spp(ctx, settings)
+    integrator = _integrator_settings(ctx, settings)
     cam_path = camera or cam.settings_camera(settings)
     if cam_path is not None:
         prim = stage.GetPrimAtPath(cam_path) if _valid_path(cam_path) else None
         if not prim or not prim.IsA(UsdGeom.Camera):
             known = ", ".join(report.cameras) or "none"
             raise UsdSceneError(path, f"no camera prim at {cam_path} (cameras: {known})")
-        sensor = cam.sensor_dict(ctx, prim, resolution, spp)
-    elif b.cameras:
-        sensor = cam.sensor_dict(ctx, b.cameras[0], resolution, spp)
+        sensor = cam.camera_spec(ctx, prim, resolution)
+    elif r.cameras:
+        sensor = cam.camera_spec(ctx, r.cameras[0], resolution)
     else:
         bbox = UsdGeom.BBoxCache(ctx.time, [UsdGeom.Tokens.default_, UsdGeom.Tokens.render], True)
         bounds = bbox.ComputeWorldBound(stage.GetPseudoRoot()).ComputeAlignedRange()
-        sensor = cam.default_sensor(ctx, bounds, resolution, spp)
+        sensor = cam.default_camera(ctx, bounds, resolution)
         report.note("the stage has no camera: a default perspective camera frames the stage's bounds")
     if not report.lights:
-        b.scene["default_light"] = {"type": "constant", "radiance": {"type": "rgb", "value": [1.0, 1.0, 1.0]}}
+        r.items.append(LightSpec("default_light", None, "environment",
+                                 {"type": "constant", "radiance": rgb((1.0, 1.0, 1.0))}))
         report.note("the stage has no lights: a white dome of radiance 1 lights it")
-    b.scene["sensor"] = sensor
-    b.scene["integrator"] = _integrator(ctx, settings, integrator)
-    return Translation(b.scene, report, ctx)
+    return StageSpec(
+        file=str(path), up_axis=ctx.up_axis, meters_per_unit=ctx.meters_per_unit,
+        time=None if ctx.time.IsDefault() else float(ctx.time.GetValue()), cameras=list(report.cameras),
+        camera=sensor, items=r.items, materials=r.materials, integrator=integrator, spp=spp, report=report)
 
 
 def _valid_path(p: str) -> bool:
@@ -341,28 +337,55 @@ def _valid_path(p: str) -> bool:
     return Sdf.Path.IsValidPathString(p) and Sdf.Path(p).IsAbsolutePath()
 
 
-def _setting(ctx: Context, settings: Usd.Prim | None, name: str):
-    """A project setting: ``whitted:name`` on the render settings prim, else in the root layer's
-    ``customLayerData = {dictionary whitted = {...}}``."""
-    if settings is not None:
-        attr = settings.GetAttribute(f"whitted:{name}")
-        if attr and attr.HasAuthoredValue():
-            return attr.Get()
-    data = ctx.stage.GetRootLayer().customLayerData.get("whitted", {})
-    return data.get(name) if hasattr(data, "get") else None
+class _Settings:
+    """The project settings authored on a stage: ``whitted:NAME`` on the render settings prim, else
+    in the root layer's ``customLayerData = {dictionary whitted = {...}}``. Calling it looks one up
+    (the authored value or ``None``) and remembers where it was found."""
+
+    def __init__(self, ctx: Context, prim: Usd.Prim | None):
+        self.ctx, self.prim = ctx, prim
+        data = ctx.stage.GetRootLayer().customLayerData.get("whitted", {})
+        self.data = data if hasattr(data, "get") else {}
+        self.last: str | None = None
+        self.where: dict[str, str] = {}
+
+    def __call__(self, name: str):
+        self.last = name
+        if self.prim is not None:
+            attr = self.prim.GetAttribute(f"whitted:{name}")
+            if attr and attr.HasAuthoredValue():
+                self.where[name] = str(self.prim.GetPath())
+                return attr.Get()
+        value = self.data.get(name)
+        if value is not None:
+            self.where[name] = "customLayerData"
+        return value
+
+    def error(self, name: str, message: str) -> UsdSceneError:
+        """A bad value of ``name``: the error names the file and the prim (or the layer data)."""
+        where = self.where.get(name, "customLayerData")
+        if where == "customLayerData":
+            return UsdSceneError(self.ctx.path, f"customLayerData whitted: {message}")
+        return UsdSceneError(self.ctx.path, message, where)
 
 
-def _integrator(ctx: Context, settings, integrator: dict | None) -> dict:
-    out = dict(integrator) if integrator else {"type": "whitted"}
-    if out.get("type") != "whitted":
-        return out
-    base = {}
-    for name, kind in INTEGRATOR_SETTINGS.items():
-        v = _setting(ctx, settings, name)
-        if v is None:
-            continue
-        if kind == "rgb":
-            base[name] = {"type": "rgb", "value": [float(c) for c in (v if hasattr(v, "__len__") else [v] * 3)]}
-        else:
-            base[name] = kind(v)
-    return {"type": "whitted", **base, **{k: v for k, v in out.items() if k != "type"}}
+def _integrator_settings(ctx: Context, prim: Usd.Prim | None) -> dict:
+    """The stage's integrator settings (:func:`whitted_plugin.settings.from_usd`, coerced); a bad value
+    is a :class:`UsdSceneError` naming the file and where the value is authored."""
+    lookup = _Settings(ctx, prim)
+    try:
+        return from_usd(lookup)
+    except SettingError as e:
+        raise lookup.error(lookup.last, str(e)) from None
+
+
+def _spp(ctx: Context, prim: Usd.Prim | None) -> int:
+    """``whitted:spp``, the sampler's sample count (a reader setting, not the integrator's)."""
+    lookup = _Settings(ctx, prim)
+    value = lookup("spp")
+    if value is None:
+        return DEFAULT_SPP
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not (number and np.isfinite(value) and float(value) == int(value) and int(value) >= 1):
+        raise lookup.error("spp", f"'spp' must be an integer >= 1, got {value!r}")
+    return int(value)

@@ -1,7 +1,8 @@
 """Geometry: ``Mesh`` and the implicit prims to triangle meshes, ``Sphere`` to Mitsuba's sphere.
 
 :func:`mesh_arrays` reads a ``UsdGeom.Mesh`` into plain numpy arrays (:class:`MeshArrays`) and
-:func:`triangulate` turns those into Mitsuba-ready :class:`TriMesh` parts, one per material
+:func:`triangulate` turns those into :class:`TriMesh` parts (the arrays of a
+:class:`~.specs.MeshSpec`), one per material
 (GeomSubsets of family ``materialBind``). Faces are fan-triangulated; faces with fewer than three
 vertices, ``holeIndices`` and zero-area triangles are dropped; ``leftHanded`` orientation and a
 mirroring transform flip the winding. Primvars (``primvars:normals`` before ``normals``, ``st``,
@@ -47,7 +48,7 @@ class MeshArrays:
 
 @dataclass
 class TriMesh:
-    """A triangle mesh in world metres (or prototype space), ready for ``mi.Mesh``."""
+    """A triangle mesh in world metres (or prototype space)."""
 
     positions: np.ndarray  # (v, 3) float32
     faces: np.ndarray  # (f, 3) uint32
@@ -297,30 +298,6 @@ def _smooth_normals(positions, indices, tris, corner_point) -> np.ndarray:
         np.add.at(acc, p[:, j], n)
     length = np.linalg.norm(acc, axis=1, keepdims=True)
     return np.where(length > 0, acc / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
-
-
-def to_mitsuba(name: str, tm: TriMesh, bsdf=None, emitter=None):
-    """An ``mi.Mesh`` from a :class:`TriMesh`, with its BSDF and area emitter attached."""
-    import mitsuba as mi
-
-    props = mi.Properties()
-    if bsdf is not None:
-        props["bsdf"] = bsdf
-    if emitter is not None:
-        props["emitter"] = emitter
-    mesh = mi.Mesh(name, len(tm.positions), len(tm.faces), props=props,
-                   has_vertex_normals=tm.normals is not None, has_vertex_texcoords=tm.texcoords is not None)
-    params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(tm.positions.ravel())
-    params["faces"] = mi.UInt32(tm.faces.ravel())
-    if tm.normals is not None:
-        params["vertex_normals"] = mi.Float(tm.normals.ravel())
-    if tm.texcoords is not None:
-        params["vertex_texcoords"] = mi.Float(tm.texcoords.ravel())
-    params.update()
-    if tm.colors is not None:
-        mesh.add_attribute("vertex_color", 3, mi.Float(tm.colors.ravel()))
-    return mesh
 
 
 # --- implicit prims --------------------------------------------------------------------------------------

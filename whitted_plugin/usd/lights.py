@@ -17,7 +17,9 @@ import math
 import numpy as np
 from pxr import Sdf, Usd, UsdLux
 
+from .images import ImageError, read_rgba
 from .materials import rgb
+from .specs import ImageSpec, Matrix, matrix
 from .stage import Context, rigid, uniform_scale
 
 LIGHT_TYPES = ("SphereLight", "DistantLight", "RectLight", "DiskLight", "CylinderLight", "DomeLight",
@@ -58,10 +60,8 @@ def _spectrum(v: np.ndarray) -> dict:
     return rgb([float(c) for c in v])
 
 
-def _transform(m: np.ndarray):
-    import mitsuba as mi
-
-    return mi.ScalarTransform4f(m.tolist())
+def _transform(m: np.ndarray) -> Matrix:
+    return matrix(m)
 
 
 def is_light(prim: Usd.Prim) -> bool:
@@ -70,7 +70,8 @@ def is_light(prim: Usd.Prim) -> bool:
 
 
 def translate_light(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
-    """Mitsuba emitters (or emissive shapes) for a UsdLux light prim, as (kind, dictionary)."""
+    """Mitsuba emitters (or emissive shapes) for a UsdLux light prim, as (kind, plain dictionary):
+    kind "emitter", "shape" or "environment" (see :class:`~.specs.LightSpec`)."""
     kind = prim.GetTypeName()
     t = ctx.time
     world = ctx.world(prim)
@@ -165,8 +166,6 @@ def _area_light(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
 
 
 def _dome(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
-    import mitsuba as mi
-
     frame = rigid(world)
     frame[:3, 3] = 0
     if kind == "DomeLight_1":
@@ -184,14 +183,15 @@ def _dome(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
             ctx.warn("texture", prim, f"dome texture '{tex.path}' not found; a constant dome renders")
         else:
             try:
-                bmp = mi.Bitmap(path)
-                bmp = bmp.convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32, srgb_gamma=False)
-                arr = np.array(bmp, dtype=np.float32) * L.astype(np.float32)
-                return [("environment", {"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(arr)),
-                                         "to_world": _transform(frame)})]
-            except Exception as e:  # an unreadable image must not stop the load
+                rgba, _ = read_rgba(path, linearize=True)
+            except (ImageError, OSError, RuntimeError) as e:  # an unreadable image must not stop the load
                 ctx.warn("texture", prim, f"dome texture '{tex.path}' cannot be read "
-                                          f"({str(e).splitlines()[-1][:120]}); a constant dome renders")
+                                          f"({str(e).splitlines()[-1][:120] if str(e) else type(e).__name__}); "
+                                          "a constant dome renders")
+            else:
+                scale = L.astype(np.float32)
+                image = ImageSpec(("envmap", path, tuple(float(c) for c in scale)), rgba[..., :3] * scale)
+                return [("environment", {"type": "envmap", "bitmap": image, "to_world": _transform(frame)})]
     return [("environment", {"type": "constant", "radiance": _spectrum(L)})]
 
 

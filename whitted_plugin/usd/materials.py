@@ -19,40 +19,30 @@ Mapping (documented in the README's USD section):
   override the values derived above, so an author can ask for Whitted's exact k_s, k_t, eta, p.
   ``whitted:filter = "nearest"`` on a ``UsdUVTexture`` selects nearest-texel lookups.
 
-Textures are baked into Mitsuba bitmaps in linear values: colour space (sRGB, raw, auto = what
-the file says), channel selection (r, g, b, a, rgb), scale and bias are applied once at load time.
-USD's st origin is the image's lower-left corner and Mitsuba's uv origin its top-left, so every
-texture's ``to_uv`` flips v after the ``UsdTransform2d`` of its st input.
+Textures are decoded by OpenImageIO (:mod:`.images`) and baked in linear values into a
+:class:`~.specs.TextureSpec`: colour space (sRGB, raw, auto = what the file says), channel selection
+(r, g, b, a, rgb), scale, bias and the value transforms (a cut-out threshold, the normal-map
+encoding) are applied once, here. USD's st origin is the image's lower-left corner and Mitsuba's uv
+origin its top-left, so every texture's ``to_uv`` flips v after the ``UsdTransform2d`` of its st
+input. The result is plain data (:class:`~.specs.MaterialSpec`): :mod:`.build` makes the BSDFs.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pxr import Sdf, Usd, UsdShade
 
+from .images import ImageError, read_rgba
+from .specs import ImageSpec, MaterialSpec, TextureSpec, VertexColorSpec, matrix
 from .stage import Context
 
 GREY = (0.18, 0.18, 0.18)  # UsdPreviewSurface's diffuseColor fallback
 MIRROR_ROUGHNESS = 0.3  # no mirror ray at or above this roughness
 WHITTED_ATTRS = ("diffuse", "specular", "exponent", "eta", "reflectivity", "transmittance", "fresnel")
 WRAP = {"repeat": "repeat", "mirror": "mirror", "clamp": "clamp", "black": "clamp", "useMetadata": "repeat"}
-
-
-@dataclass
-class Material:
-    """A translated material: its BSDF dictionary and what the gprim must provide."""
-
-    name: str
-    bsdf: dict
-    emission: dict | None = None  # area emitter radiance (a texture dictionary)
-    uv_set: str = "st"
-    transmissive: bool = False
-    uses_vertex_color: bool = False
-    whitted: dict = field(default_factory=dict)  # the project parameters that were authored
 
 
 def exponent_from_roughness(roughness: float) -> float:
@@ -73,24 +63,24 @@ def rgb(value) -> dict:
     return {"type": "rgb", "value": v[:3]}
 
 
-def display_color_material(color, per_vertex: bool) -> Material:
+def display_color_material(color, per_vertex: bool) -> MaterialSpec:
     """The material of an unbound gprim: its displayColor (constant or per vertex), else grey."""
     if per_vertex:
-        tex = {"type": "mesh_attribute", "name": "vertex_color"}
-        return Material("displayColor", {"type": "whitted_bsdf", "diffuse_reflectance": tex,
-                                         "specular_reflectance": rgb(0.0)}, uses_vertex_color=True)
+        return MaterialSpec("displayColor", {"type": "whitted_bsdf", "diffuse_reflectance": VertexColorSpec(),
+                                             "specular_reflectance": rgb(0.0)}, uses_vertex_color=True)
     c = color if color is not None else GREY
-    return Material("displayColor", {"type": "whitted_bsdf", "diffuse_reflectance": rgb(c),
-                                     "specular_reflectance": rgb(0.0)})
+    return MaterialSpec("displayColor", {"type": "whitted_bsdf", "diffuse_reflectance": rgb(c),
+                                         "specular_reflectance": rgb(0.0)})
 
 
 class MaterialTranslator:
-    """Translates ``UsdShade.Material`` prims, caching materials and baked textures."""
+    """Translates ``UsdShade.Material`` prims, caching materials, textures and decoded images."""
 
     def __init__(self, ctx: Context):
         self.ctx = ctx
-        self.cache: dict[str, Material | None] = {}
-        self.textures: dict[tuple, dict | None] = {}
+        self.cache: dict[str, MaterialSpec | None] = {}
+        self.textures: dict[tuple, tuple | None] = {}  # (prim, output, transform) -> (value, mean)
+        self.images: dict[tuple, np.ndarray | None] = {}  # (file, linearize) -> RGBA float32
 
     # --- inputs ---------------------------------------------------------------------------------
 
@@ -120,54 +110,56 @@ class MaterialTranslator:
             return default
         self.ctx.warn(f"textured:{name}", shader.GetPrim(),
                       f"a texture on '{name}' is used through its mean value (the model takes a constant)")
-        return tex["_mean"]
+        return tex[1]
 
     def _colour(self, shader, name: str, default):
-        """A colour input as a Mitsuba texture dictionary (constant or baked bitmap)."""
+        """A colour input: an rgb dictionary, a :class:`TextureSpec` or a :class:`VertexColorSpec`."""
         src = self._source(shader, name)
         if src is None:
             return rgb(default)
         if src[0] == "value":
             return rgb(src[1])
         tex = self.texture(src[1], src[2])
-        return rgb(default) if tex is None else tex
+        return rgb(default) if tex is None else tex[0]
 
     # --- textures -------------------------------------------------------------------------------
 
-    def texture(self, shader: UsdShade.Shader, output: str, transform=None) -> dict | None:
-        """A ``UsdUVTexture`` output (or a primvar reader) as a baked Mitsuba ``bitmap`` dictionary.
+    def texture(self, shader: UsdShade.Shader, output: str, transform: tuple = ()) -> tuple | None:
+        """A ``UsdUVTexture`` output (or a primvar reader) as (value, mean): the value a
+        :class:`TextureSpec` (or a :class:`VertexColorSpec`, or an rgb dictionary for a primvar
+        reader's fallback), the mean what a scalar input connected to it uses.
 
-        The private key ``_mean`` holds the mean value; ``transform``, when given, maps the baked
-        values (numpy, linear, channels last) before the bitmap is made.
+        ``transform`` maps the baked values (linear, channels last) before they are stored:
+        ``("threshold", t)`` (1 where the first channel is >= t, else 0) or ``("encode_normal",)``
+        (USD's [-1, 1] tangent-space normals to Mitsuba's 0..1 encoding). It is part of the texture's
+        key, so equal transforms share a texture.
         """
         prim = shader.GetPrim()
         sid = shader.GetIdAttr().Get() if shader.GetIdAttr() else None
         if sid and str(sid).startswith("UsdPrimvarReader"):
             name = self._value(shader, "varname", "")
             if str(name) == "displayColor":
-                return {"type": "mesh_attribute", "name": "vertex_color", "_mean": 0.5, "_vertex_color": True}
+                vc = VertexColorSpec()
+                return vc, vc.mean
             self.ctx.warn("primvar-reader", prim, f"primvar reader of '{name}' is not supported; fallback used")
             fb = self._value(shader, "fallback", None)
-            return None if fb is None else {**rgb(fb), "_mean": float(np.mean(fb))}
+            return None if fb is None else (rgb(fb), float(np.mean(fb)))
         if sid != "UsdUVTexture":
             self.ctx.warn("shader", prim, f"shader id '{sid}' is not supported; its output is ignored")
             return None
-        key = (str(prim.GetPath()), output, id(transform) if transform else None)
+        key = (str(prim.GetPath()), output, tuple(transform))
         if key in self.textures:
             return self.textures[key]
         fallback = np.array(self._value(shader, "fallback", (0.0, 0.0, 0.0, 1.0)), dtype=np.float64)
         fallback = np.resize(fallback, 4) if fallback.size < 4 else fallback[:4]
         scale = np.resize(np.array(self._value(shader, "scale", (1, 1, 1, 1)), dtype=np.float64), 4)
         bias = np.resize(np.array(self._value(shader, "bias", (0, 0, 0, 0)), dtype=np.float64), 4)
-        pixels = self._load_image(shader)
+        file, space, pixels = self._load_image(shader)
         # A missing texture is its fallback value; a present one gets scale and bias.
         pixels = fallback.reshape(1, 1, 4) if pixels is None else pixels * scale + bias
         channel = {"r": [0], "g": [1], "b": [2], "a": [3], "rgb": [0, 1, 2]}.get(output, [0, 1, 2])
         data = pixels[..., channel]
-        if transform is not None:
-            data = transform(data)
-        import mitsuba as mi
-
+        data = apply_transform(data, transform)
         data = np.ascontiguousarray(data.astype(np.float32))
         wrap_s = str(self._value(shader, "wrapS", "useMetadata"))
         wrap_t = str(self._value(shader, "wrapT", "useMetadata"))
@@ -177,49 +169,48 @@ class MaterialTranslator:
             self.ctx.warn("wrap", prim, f"wrapS '{wrap_s}' and wrapT '{wrap_t}' differ; wrapS is used")
         nearest = str(prim.GetAttribute("whitted:filter").Get() or "") == "nearest" \
             if prim.HasAttribute("whitted:filter") else False
-        tex = {
-            "type": "bitmap",
-            "bitmap": mi.Bitmap(data if data.shape[2] in (1, 3) else data[..., :1]),
-            "raw": True,
-            "wrap_mode": WRAP.get(wrap_s, "repeat"),
-            "filter_type": "nearest" if nearest else "bilinear",
-            "to_uv": mi.ScalarTransform3f(self._st_transform(shader).tolist()),
-            "_mean": float(data.mean()),
-        }
-        self.textures[key] = tex
-        return tex
+        mean = float(data.mean())
+        source = ("texture", file, space if file else None, tuple(channel), _floats(fallback) if not file else None,
+                  _floats(scale) if file else None, _floats(bias) if file else None, tuple(transform))
+        image = ImageSpec(source, data if data.shape[2] in (1, 3) else data[..., :1])
+        tex = TextureSpec(str(prim.GetPath()), image, WRAP.get(wrap_s, "repeat"),
+                          "nearest" if nearest else "bilinear", matrix(self._st_transform(shader)), mean)
+        self.textures[key] = (tex, mean)
+        return self.textures[key]
 
-    def _load_image(self, shader: UsdShade.Shader) -> np.ndarray | None:
-        """The texture's pixels as linear RGBA floats, or ``None`` (with a warning) if unreadable."""
+    def _load_image(self, shader: UsdShade.Shader) -> tuple[str | None, str, np.ndarray | None]:
+        """(resolved file, colour space, pixels as linear RGBA float64), the pixels ``None`` (with a
+        warning) when the file is missing or unreadable."""
         prim = shader.GetPrim()
         src = self._source(shader, "file")
         asset = src[1] if src and src[0] == "value" else None
+        space = str(self._value(shader, "sourceColorSpace", "auto"))
         if not isinstance(asset, Sdf.AssetPath) or not asset.path:
             self.ctx.warn("texture", prim, "texture has no file; using its fallback")
-            return None
+            return None, space, None
         path = asset.resolvedPath or ""
         if not path or not Path(path).is_file():
             self.ctx.warn("texture", prim, f"texture file '{asset.path}' not found; using its fallback")
-            return None
+            return None, space, None
         if "<UDIM>" in asset.path:
             self.ctx.warn("texture", prim, "UDIM textures are not supported; using its fallback")
-            return None
-        import mitsuba as mi
-
-        try:
-            bmp = mi.Bitmap(path)
-        except Exception as e:  # any decoder failure means "unreadable"
-            self.ctx.warn("texture", prim, f"texture '{asset.path}' cannot be read ({str(e).splitlines()[-1][:120]});"
-                                           " using its fallback")
-            return None
-        space = str(self._value(shader, "sourceColorSpace", "auto"))
-        linearise = space == "sRGB" or (space == "auto" and bmp.srgb_gamma())
-        bmp = bmp.convert(mi.Bitmap.PixelFormat.RGBA, mi.Struct.Type.Float32, srgb_gamma=False) if linearise \
-            else _as_rgba(bmp)
-        arr = np.array(bmp, dtype=np.float64)
-        if arr.ndim == 2:
-            arr = arr[..., None]
-        return arr
+            return None, space, None
+        # Decoded to linear for "sRGB" and "auto" when the file is sRGB-encoded (Mitsuba's rule: 8- and
+        # 16-bit formats are, float formats are not); "raw" (or anything else) keeps the file's values.
+        linearize = space in ("sRGB", "auto")
+        key = (path, linearize)
+        if key not in self.images:
+            try:
+                self.images[key] = read_rgba(path, linearize)[0]
+            except (ImageError, OSError, RuntimeError) as e:  # any decoder failure means "unreadable"
+                self.ctx.warn("texture", prim, f"texture '{asset.path}' cannot be read "
+                                               f"({str(e).splitlines()[-1][:120] if str(e) else type(e).__name__});"
+                                               " using its fallback")
+                self.images[key] = None
+        pixels = self.images[key]
+        if pixels is None:
+            return None, space, None
+        return path, space, np.array(pixels, dtype=np.float64)
 
     def _st_transform(self, shader: UsdShade.Shader) -> np.ndarray:
         """USD st -> Mitsuba uv: the UsdTransform2d chain of the st input, then the v flip."""
@@ -261,14 +252,14 @@ class MaterialTranslator:
 
     # --- materials ------------------------------------------------------------------------------
 
-    def translate(self, material: UsdShade.Material) -> Material | None:
+    def translate(self, material: UsdShade.Material) -> MaterialSpec | None:
         """The material, or ``None`` (with a warning) when it has no UsdPreviewSurface."""
         key = str(material.GetPath())
         if key not in self.cache:
             self.cache[key] = self._translate(material)
         return self.cache[key]
 
-    def _translate(self, material: UsdShade.Material) -> Material | None:
+    def _translate(self, material: UsdShade.Material) -> MaterialSpec | None:
         prim = material.GetPrim()
         shader = material.ComputeSurfaceSource()[0]
         if not shader:
@@ -284,7 +275,7 @@ class MaterialTranslator:
             return None
         return self.preview_surface(prim, shader)
 
-    def preview_surface(self, material_prim: Usd.Prim, shader: UsdShade.Shader) -> Material:
+    def preview_surface(self, material_prim: Usd.Prim, shader: UsdShade.Shader) -> MaterialSpec:
         v = self._value
         metallic = float(v(shader, "metallic", 0.0))
         roughness = float(min(max(v(shader, "roughness", 0.5), 0.0), 1.0))
@@ -321,7 +312,7 @@ class MaterialTranslator:
                 bsdf["reflectivity"] = rgb(s)
         if clearcoat > 0:
             coat = clearcoat * mirror_weight(coat_rough)
-            k = bsdf["reflectivity"]["value"] if bsdf["reflectivity"].get("type") == "rgb" else [s] * 3
+            k = bsdf["reflectivity"]["value"] if _is_rgb(bsdf["reflectivity"]) else [s] * 3
             if bsdf["fresnel"]:
                 bsdf["reflectivity"] = rgb([max(c, coat) for c in k])
             else:
@@ -343,18 +334,21 @@ class MaterialTranslator:
                 bsdf[key] = rgb(value)
         if "transmittance" in whitted:
             transmissive = max(bsdf["transmittance"]["value"]) > 0
+        invalid = _check_whitted_bsdf(bsdf)
+        if invalid:
+            self.ctx.warn("material", material_prim, f"cannot be built ({invalid}); grey used")
 
         # Normal map, then cut-out, around the surface model.
         normal = self._source(shader, "normal")
         if normal is not None and normal[0] == "texture":
-            tex = self.texture(normal[1], "rgb", transform=_encode_normal)
+            tex = self.texture(normal[1], "rgb", transform=("encode_normal",))
             if tex is not None:
-                bsdf = {"type": "normalmap", "normalmap": _public(tex), "bsdf": bsdf}
+                bsdf = {"type": "normalmap", "normalmap": tex[0], "bsdf": bsdf}
         if threshold > 0:
             src = self._source(shader, "opacity")
             if src is not None and src[0] == "texture":
-                tex = self.texture(src[1], src[2], transform=_Threshold(threshold))
-                mask = _public(tex) if tex is not None else rgb(1.0)
+                tex = self.texture(src[1], src[2], transform=("threshold", threshold))
+                mask = tex[0] if tex is not None else rgb(1.0)
             else:
                 mask = rgb(1.0 if opacity >= threshold else 0.0)
             bsdf = {"type": "mask", "opacity": mask, "bsdf": bsdf}
@@ -365,11 +359,11 @@ class MaterialTranslator:
                 emission = rgb(src[1])
             elif src[0] == "texture":
                 tex = self.texture(src[1], src[2])
-                if tex is not None and tex["_mean"] > 0:
-                    emission = _public(tex)
-        uses_vc = bool(base.get("_vertex_color"))
-        return Material(str(material_prim.GetPath()), _strip(bsdf), emission, self.uv_set(shader),
-                        transmissive, uses_vc, whitted)
+                if tex is not None and tex[1] > 0:
+                    emission = tex[0]
+        uses_vc = isinstance(base, VertexColorSpec)
+        return MaterialSpec(str(material_prim.GetPath()), bsdf, emission, self.uv_set(shader), transmissive, uses_vc,
+                            whitted, invalid)
 
     def _whitted_overrides(self, material_prim: Usd.Prim, shader: UsdShade.Shader) -> dict:
         out = {}
@@ -378,60 +372,63 @@ class MaterialTranslator:
                 for full in (f"whitted:{name}", f"inputs:whitted:{name}"):
                     attr = prim.GetAttribute(full)
                     if attr and attr.HasAuthoredValue():
-                        out[name] = attr.Get(self.ctx.time)
+                        out[name] = _plain(attr.Get(self.ctx.time))
         return out
 
 
-class _Threshold:
-    def __init__(self, threshold: float):
-        self.threshold = threshold
-
-    def __call__(self, data: np.ndarray) -> np.ndarray:
-        return (data[..., :1] >= self.threshold).astype(np.float32)
-
-
-def _encode_normal(data: np.ndarray) -> np.ndarray:
-    """USD tangent-space normals (after scale and bias, in [-1, 1]) -> Mitsuba's 0..1 encoding."""
-    return np.clip((data + 1.0) * 0.5, 0.0, 1.0)
-
-
-def _as_rgba(bmp):
-    import mitsuba as mi
-
-    return bmp.convert(mi.Bitmap.PixelFormat.RGBA, mi.Struct.Type.Float32, srgb_gamma=bmp.srgb_gamma())
+def apply_transform(data: np.ndarray, transform: tuple) -> np.ndarray:
+    """A texture's value transform (see :meth:`MaterialTranslator.texture`) on linear float64 values."""
+    if not transform:
+        return data
+    if transform[0] == "threshold":
+        return (data[..., :1] >= transform[1]).astype(np.float32)
+    if transform[0] == "encode_normal":
+        # USD tangent-space normals (after scale and bias, in [-1, 1]) -> Mitsuba's 0..1 encoding.
+        return np.clip((data + 1.0) * 0.5, 0.0, 1.0)
+    raise ValueError(f"unknown texture transform {transform!r}")
 
 
-def _public(tex: dict) -> dict:
-    return {k: v for k, v in tex.items() if not k.startswith("_")}
+def _check_whitted_bsdf(bsdf: dict) -> str | None:
+    """What ``whitted_bsdf`` would refuse in ``bsdf`` (its constructor's checks), or ``None``."""
+    exponent, eta = bsdf.get("exponent", 32.0), bsdf.get("eta", 1.5)
+    if exponent < 0:
+        return f"whitted: 'exponent' must be >= 0, got {exponent}"
+    if eta <= 0:
+        return f"whitted: 'eta' must be > 0, got {eta}"
+    return None
 
 
-def _strip(d):
-    if isinstance(d, dict):
-        return {k: _strip(v) for k, v in d.items() if not k.startswith("_")}
-    return d
+def _plain(value):
+    """An authored value as plain Python (a Gf vector as a tuple of floats)."""
+    if isinstance(value, (bool, int, float, str)):
+        return value
+    if hasattr(value, "__len__"):
+        return tuple(float(c) for c in value)
+    return float(value)
 
 
-def _mean_rgb(tex: dict, default) -> list[float]:
-    if tex.get("type") == "rgb":
+def _floats(a: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(x) for x in np.asarray(a).ravel())
+
+
+def _is_rgb(value) -> bool:
+    return isinstance(value, dict) and value.get("type") == "rgb"
+
+
+def _mean_rgb(tex, default) -> list[float]:
+    if _is_rgb(tex):
         return list(tex["value"])
-    if "_mean" in tex:
-        return [tex["_mean"]] * 3
+    if isinstance(tex, (TextureSpec, VertexColorSpec)):
+        return [tex.mean] * 3
     return list(default)
 
 
-def _scaled(tex: dict, k: float) -> dict:
-    """``k`` times a colour texture dictionary (constants are multiplied; bitmaps get a ``scale``)."""
-    if tex.get("type") == "rgb":
+def _scaled(tex, k: float):
+    """``k`` times a colour (constants are multiplied; textures are scaled; vertex colours are not)."""
+    if _is_rgb(tex):
         return rgb([c * k for c in tex["value"]])
     if k == 1.0:
         return tex
-    out = dict(tex)
-    if out.get("type") == "bitmap":
-        import mitsuba as mi
-
-        arr = np.array(out["bitmap"], dtype=np.float32) * k
-        out["bitmap"] = mi.Bitmap(np.ascontiguousarray(arr))
-        if "_mean" in out:
-            out["_mean"] = out["_mean"] * k
-        return out
-    return out  # mesh attributes are left unscaled
+    if isinstance(tex, TextureSpec):
+        return tex.scaled(k)
+    return tex  # mesh attributes are left unscaled
