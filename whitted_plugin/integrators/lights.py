@@ -15,6 +15,7 @@ import drjit as dr
 import mitsuba as mi
 
 from ..sampling.random import hash_2d
+from .lobes import TRANSMISSION, SceneLobes
 
 # Up to this many lights, each light's code is inlined with direct calls; more go through one loop
 # over the table with virtual calls, so that the kernel does not grow with the number of lights.
@@ -66,11 +67,13 @@ class Lighting:
         self.transmissive = shadows == "transmissive"
         self.max_segments = max_segments
 
-    def direct(self, scene: mi.Scene, table: LightTable, si: mi.SurfaceInteraction3f, bsdf: mi.BSDFPtr,
-               slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool, c_r: mi.Color3f | None = None):
+    def direct(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, si: mi.SurfaceInteraction3f,
+               bsdf: mi.BSDFPtr, slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool,
+               c_r: mi.Color3f | None = None):
         """Light reflected towards ``si.wi`` by the smooth lobes; returns (radiance, shadow rays cast).
 
-        ``c_r``, the diffuse colour at ``si``, saves a lookup when the caller has it (classic shading).
+        ``lobes``: the scene's delta lobes (transmissive shadows pass through them); ``c_r``, the
+        diffuse colour at ``si``, saves a lookup when the caller has it (classic shading).
         """
         L = dr.zeros(mi.Color3f, dr.width(si))
         rays = dr.zeros(mi.UInt32, dr.width(si))
@@ -100,7 +103,7 @@ class Lighting:
                 f = dr.select(seed_model, dr.select(front, seed_f, 0.0), dr.pi * f)
             value = f * c_l
             lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
-            shadow, n = self.visibility(scene, si, ds, lit)
+            shadow, n = self.visibility(scene, lobes, si, ds, lit)
             return L + dr.select(lit, value * shadow, 0.0), rays + n
 
         if len(table.groups) <= INLINE_LIGHTS:
@@ -128,22 +131,22 @@ class Lighting:
                                    labels=("k", "L", "rays"), label="whitted_lights")
         return L, rays
 
-    def visibility(self, scene, si, ds, active):
+    def visibility(self, scene, lobes, si, ds, active):
         """Shadow factor S in [0, 1] (per channel when shadows are transmissive), and rays cast."""
         ray = si.spawn_ray_to(ds.p)
         if not self.transmissive:
             blocked = scene.ray_test(ray, active)
             return dr.select(blocked, 0.0, mi.Color3f(1.0)), mi.UInt32(dr.select(active, 1, 0))
-        return self._transmittance(scene, ray, ds, active)
+        return self._transmittance(scene, lobes, ray, ds, active)
 
-    def _transmittance(self, scene, ray, ds, active):
+    def _transmittance(self, scene, lobes, ray, ds, active):
         """Follow the shadow ray through transmissive surfaces, multiplying their transmittance.
 
         The ray is not bent (Whitted's approximation): each crossing is weighted by the surface's
-        straight-through transmittance, its delta transmission lobe in importance mode (no radiance
-        scaling) plus any null (cut-out) transmission.
+        straight-through transmittance, the sum of its delta transmission lobes in importance mode
+        (no radiance scaling; exact for composites, see :mod:`.lobes`) plus any null (cut-out)
+        transmission.
         """
-        ctx = mi.BSDFContext(mi.TransportMode.Importance, +mi.BSDFFlags.DeltaTransmission)
         T = mi.Color3f(1.0)
         rays = mi.UInt32(0)
         segment = mi.UInt32(0)
@@ -157,8 +160,10 @@ class Lighting:
             rays += dr.select(active, 1, 0)
             hit = active & si.is_valid()
             bsdf = si.bsdf(ray)
-            _, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), hit)
-            t = w + bsdf.eval_null_transmission(si, hit)
+            t = dr.zeros(mi.Color3f, dr.width(hit))
+            for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Importance, TRANSMISSION, hit):
+                t += dr.select(lobe.valid, lobe.weight, 0.0)
+            t += bsdf.eval_null_transmission(si, hit)
             T = dr.select(hit, T * t, T)
             segment += 1
             active = hit & (dr.max(T) > 0)

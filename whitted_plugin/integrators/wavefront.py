@@ -22,6 +22,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .lights import Lighting, LightTable
+from .lobes import DELTA, SceneLobes
 
 
 @dataclass
@@ -96,11 +97,11 @@ class Wavefront:
         self.has_ambient = any(float(c) > 0 for c in ambient)
         self.hide_emitters = hide_emitters
 
-    def trace(self, scene: mi.Scene, table: LightTable, lobes: set, ray: mi.Ray3f, seed: int,
+    def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
         """Trace the trees of ``ray``; ``ids`` (default: the lane index) key each tree's random numbers.
 
-        ``lobes``: the ray-spawning lobe kinds the scene's surfaces have (:func:`.scene_info.scene_lobes`).
+        ``lobes``: the scene's delta lobes and composites (:func:`.lobes.scene_lobes`).
         ``progress(fraction)``, when given, is called after each depth.
         """
         n = dr.width(ray)
@@ -127,7 +128,7 @@ class Wavefront:
             if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
                 c_r = bsdf.eval_diffuse_reflectance(si, hit)
             local, shadow_rays = self.lighting.direct(
-                scene, table, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r)
+                scene, table, lobes, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r)
             contrib += local
             if self.has_ambient:
                 contrib += self.ambient * c_r
@@ -162,22 +163,18 @@ class Wavefront:
         valid, t, normal, albedo = first_hit
         return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays)
 
-    def _children(self, si, bsdf, ray, queue, hit, Queue, lobes):
-        """The mirror, refracted and pass-through rays of each hit, with their live masks."""
+    def _children(self, si, bsdf, ray, queue, hit, Queue, lobes: SceneLobes):
+        """The mirror, refracted and pass-through rays of each hit, with their live masks.
+
+        Each delta lobe (:mod:`.lobes`, exact for composites) is one child; the null (cut-out) lobe
+        continues the ray unchanged, weighted by the null transmission."""
         children = []
-        for flag in (mi.BSDFFlags.DeltaReflection, mi.BSDFFlags.DeltaTransmission):
-            if flag not in lobes:
-                continue
-            ctx = mi.BSDFContext(mi.TransportMode.Radiance, +flag)
-            active = hit & mi.has_flag(bsdf.flags(), flag)
-            bs, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), active)
-            beta = queue.beta * w
-            live = active & (bs.pdf > 0) & (dr.max(beta) > self.min_weight)
-            wo = si.to_world(bs.wo)
-            children.append((live, Queue(si.spawn_ray(wo).o, wo, beta, queue.slot)))
-        if mi.BSDFFlags.Null not in lobes:
+        for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Radiance, DELTA, hit):
+            beta = queue.beta * lobe.weight
+            live = lobe.valid & (dr.max(beta) > self.min_weight)
+            children.append((live, Queue(si.spawn_ray(lobe.wo).o, lobe.wo, beta, queue.slot)))
+        if not lobes.null:
             return children
-        # Null (cut-out) surfaces: the ray goes on unchanged, weighted by the null transmission.
         active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)
         live = active & (dr.max(beta) > self.min_weight)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -11,8 +13,10 @@ from ..sampling import FrameStats, pattern_for
 from .film import aov_channel_names, aov_values
 from .frame import render_frame
 from .lights import Lighting, LightTable, build_light_table
-from .scene_info import scene_lobes
+from .lobes import SceneLobes, scene_lobes
 from .wavefront import Wavefront
+
+log = logging.getLogger("whitted_plugin")
 
 _DOC_HEAD = r"""
 Whitted ray tracer (:monosp:`whitted`)
@@ -66,6 +70,7 @@ def define() -> type:
             lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * c.max_depth, 8))
             self.wavefront = Wavefront(c.max_depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
             self._table: LightTable | None = None
+            self._lobes: SceneLobes | None = None
             self.stats = FrameStats()  # what the last render() cost
 
         def aov_names(self):
@@ -84,6 +89,23 @@ def define() -> type:
                 self._table.key = key
             return self._table
 
+        def scene_lobes(self, scene: mi.Scene) -> SceneLobes:
+            """The scene's delta lobes and composites, rebuilt when its surfaces change (keyed by the
+            shapes and BSDFs, which the result holds). What is approximated is logged once."""
+            shapes = list(scene.shapes())
+            key = tuple(id(s) for s in shapes) + tuple(id(s.bsdf()) for s in shapes)
+            if self._lobes is None or self._lobes.key != key:
+                self._lobes = scene_lobes(scene)
+                self._lobes.key, self._lobes.shapes = key, shapes
+                for note in self._lobes.notes:
+                    log.warning("whitted: %s", note)
+            return self._lobes
+
+        @property
+        def approximations(self) -> list[str]:
+            """What the last scene rendered needed approximated (names the plugin and what)."""
+            return list(self._lobes.notes) if self._lobes is not None else []
+
         @property
         def last_ray_count(self) -> int:
             """Rays cast by the last render() call."""
@@ -95,7 +117,8 @@ def define() -> type:
             ``ids`` key each tree's random numbers (default: the lane index); ``progress(fraction)``,
             when given, is called after each depth of the tree.
             """
-            return self.wavefront.trace(scene, self.light_table(scene), scene_lobes(scene), ray, seed, ids, progress)
+            return self.wavefront.trace(scene, self.light_table(scene), self.scene_lobes(scene), ray, seed, ids,
+                                        progress)
 
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True, progress=None):
             """Render the frame (Mitsuba's ``Integrator.render``, plus ``progress(fraction) -> stop?``).

@@ -1,0 +1,211 @@
+"""The delta lobes of a hit, each with its exact weight: what spawns the ray tree's children.
+
+Whitted's tree follows every perfect mirror and refraction lobe of a surface with its weight. A
+Mitsuba BSDF reports its lobes as *components* (``component_count()``, ``flags(k)``); composites
+(``blendbsdf``, ``twosided``, ``bumpmap``, ``normalmap``) list their children's components in
+order. Sampling with a context restricted to one component returns that lobe alone with its exact
+weight for plain BSDFs and for ``blendbsdf`` (which scales by its blend weight), ``twosided``,
+``bumpmap`` and ``normalmap`` (which pass the component on). A context restricted by lobe *type*
+does not: ``blendbsdf`` then picks one child by ``sample1`` and returns its full weight.
+
+``mask`` is the exception. With a context that does not enable its null lobe, Mitsuba 3.9's mask
+forces its opacity to 0 and returns the straight-through direction with weight 1 (measured: an
+opaque mask over a conductor rendered see-through). So a BSDF whose tree holds a mask around a
+delta lobe is expanded here, in Python, once per scene: masks weight their child's lobes by the
+opacity, blends by their weight; the null lobe's weight is
+``eval_null_transmission``, which every composite computes exactly. A ``bumpmap`` or ``normalmap``
+above such a mask is expanded without its perturbed frame, and named in one warning.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import drjit as dr
+import mitsuba as mi
+
+log = logging.getLogger("whitted_plugin")
+
+DELTA = int(mi.BSDFFlags.DeltaReflection) | int(mi.BSDFFlags.DeltaTransmission)
+TRANSMISSION = int(mi.BSDFFlags.DeltaTransmission)
+
+
+def has_any(flags, bits: int):
+    """Whether ``flags`` (a Python int or a ``UInt32`` per lane) has any of ``bits``. (``mi.has_flag``
+    takes one named flag, and ``BSDFFlags.Delta`` includes the null lobe.)"""
+    if isinstance(flags, int) or not hasattr(flags, "__len__"):
+        return (int(flags) & bits) != 0
+    return (mi.UInt32(flags) & bits) != 0
+
+
+class _Children(mi.TraversalCallback):
+    """The objects a Mitsuba object hands to ``traverse`` (its nested BSDFs and textures), by name."""
+
+    def __init__(self):
+        mi.TraversalCallback.__init__(self)
+        self.items: dict = {}
+
+    def put(self, name, value, flags, cpptype=None):
+        if isinstance(value, mi.Object):
+            self.items[name] = value
+
+
+def children(obj: mi.Object) -> dict:
+    cb = _Children()
+    obj.traverse(cb)
+    return cb.items
+
+
+def _has_delta(bsdf: mi.BSDF) -> bool:
+    return any(has_any(bsdf.flags(k), DELTA) for k in range(bsdf.component_count()))
+
+
+@dataclass
+class Node:
+    """A BSDF tree node to expand: a ``mask`` or ``blend`` composite, a ``passthrough`` (bump or normal
+    map), or a ``leaf`` whose own component-restricted sampling is exact. (``twosided`` cannot hold a
+    mask: Mitsuba refuses transmission, the null lobe included, inside it.)"""
+
+    kind: str
+    bsdf: mi.BSDF
+    weight: mi.Texture | None = None  # mask: opacity; blend: weight of the second child
+    nested: list = field(default_factory=list)
+
+
+def _contains_mask(bsdf: mi.BSDF) -> bool:
+    if bsdf.class_name() == "MaskBSDF":
+        return _has_delta(children(bsdf)["nested_bsdf"])
+    return any(_contains_mask(c) for c in children(bsdf).values() if isinstance(c, mi.BSDF))
+
+
+def build_tree(bsdf: mi.BSDF, notes: list) -> Node:
+    """The expansion tree of ``bsdf`` (only composites above a mask need nodes of their own)."""
+    if not _contains_mask(bsdf):
+        return Node("leaf", bsdf)
+    name = bsdf.class_name()
+    kids = children(bsdf)
+    if name == "MaskBSDF":
+        return Node("mask", bsdf, kids["opacity"], [build_tree(kids["nested_bsdf"], notes)])
+    if name == "BlendBSDF":
+        return Node("blend", bsdf, kids["weight"],
+                    [build_tree(kids["bsdf_0"], notes), build_tree(kids["bsdf_1"], notes)])
+    nested = [c for c in kids.values() if isinstance(c, mi.BSDF)]
+    notes.append(f"{name} around a mask: its delta lobes are followed without its perturbed shading frame")
+    return Node("passthrough", bsdf, None, [build_tree(nested[0], notes)])
+
+
+@dataclass
+class Lobe:
+    """One delta lobe at a set of hits: weight, world direction, type (reflection/transmission) and
+    where it exists."""
+
+    weight: mi.Color3f
+    wo: mi.Vector3f
+    transmission: mi.Bool
+    valid: mi.Bool
+
+
+def _sample_component(bsdf, k: int, si, mode, types, active) -> Lobe:
+    ctx = mi.BSDFContext(mode, types, k)
+    bs, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), active)
+    valid = active & (bs.pdf > 0) & has_any(bs.sampled_type, types)
+    transmission = has_any(bs.sampled_type, TRANSMISSION)
+    return Lobe(mi.Color3f(w), si.to_world(bs.wo), transmission, valid)
+
+
+def _expand(node: Node, si, mode, types, active) -> list[Lobe]:
+    if node.kind == "leaf":
+        return [_sample_component(node.bsdf, k, si, mode, types, active)
+                for k in range(node.bsdf.component_count()) if has_any(node.bsdf.flags(k), types)]
+    if node.kind == "mask":
+        opacity = node.weight.eval_1(si, active)
+        lobes = _expand(node.nested[0], si, mode, types, active)
+        return [Lobe(lobe.weight * opacity, lobe.wo, lobe.transmission, lobe.valid) for lobe in lobes]
+    if node.kind == "blend":
+        w = dr.clip(node.weight.eval_1(si, active), 0.0, 1.0)
+        first = [Lobe(lobe.weight * (1.0 - w), lobe.wo, lobe.transmission, lobe.valid)
+                 for lobe in _expand(node.nested[0], si, mode, types, active)]
+        return first + [Lobe(lobe.weight * w, lobe.wo, lobe.transmission, lobe.valid)
+                        for lobe in _expand(node.nested[1], si, mode, types, active)]
+    return _expand(node.nested[0], si, mode, types, active)
+
+
+@dataclass
+class SceneLobes:
+    """What the ray tree needs to know about a scene's surfaces, found once per scene.
+
+    ``components``: the component indices that are a delta lobe in some plain BSDF; ``expanded``:
+    (BSDF, tree) for the BSDFs expanded here; ``null``: whether any surface has a null lobe;
+    ``slots``: delta children per hit; ``bsdfs`` holds every BSDF looked at (so that their
+    identities key a cache safely); ``notes``: what is approximated, by name.
+    """
+
+    components: tuple
+    expanded: list
+    null: bool
+    slots: int
+    bsdfs: list
+    notes: list
+    key: tuple = ()
+    shapes: list = field(default_factory=list)  # held by whoever caches this under ``key``
+
+    def lobes(self, si, bsdf, mode, types, active) -> list[Lobe]:
+        """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer)."""
+        active = active & has_any(bsdf.flags(), types)
+        plain = active
+        per_bsdf = []
+        for obj, tree in self.expanded:
+            mine = active & (bsdf == mi.BSDFPtr(obj))
+            plain = plain & ~mine
+            per_bsdf.append(_expand(tree, si, mode, types, mine))
+        out = [_sample_component(bsdf, k, si, mode, types, plain) for k in self.components]
+        for expansion in per_bsdf:
+            for k, lobe in enumerate(expansion):
+                if k == len(out):
+                    out.append(Lobe(dr.zeros(mi.Color3f), dr.zeros(mi.Vector3f), mi.Bool(False), mi.Bool(False)))
+                o = out[k]
+                out[k] = Lobe(dr.select(lobe.valid, lobe.weight, o.weight), dr.select(lobe.valid, lobe.wo, o.wo),
+                              dr.select(lobe.valid, lobe.transmission, o.transmission), o.valid | lobe.valid)
+        return out
+
+
+_INSTANCE_COMPONENTS = 4  # components assumed for BSDFs hidden inside instances
+
+
+def scene_lobes(scene: mi.Scene) -> SceneLobes:
+    """Which delta components and composites the scene's surfaces have (see :class:`SceneLobes`)."""
+    bsdfs, seen = [], set()
+    instanced = False
+    for shape in scene.shapes():
+        if shape.class_name() == "Instance":
+            instanced = True
+            continue
+        bsdf = shape.bsdf()
+        if bsdf is not None and id(bsdf) not in seen:
+            seen.add(id(bsdf))
+            bsdfs.append(bsdf)
+    components, expanded, notes = set(), [], []
+    null = instanced
+    for bsdf in bsdfs:
+        null |= mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
+        if _contains_mask(bsdf):
+            tree = build_tree(bsdf, notes)
+            expanded.append((bsdf, tree))
+            continue
+        components |= {k for k in range(bsdf.component_count()) if has_any(bsdf.flags(k), DELTA)}
+    if instanced:
+        components |= set(range(_INSTANCE_COMPONENTS))
+        notes.append("BSDFs inside instances are sampled per component; masks around delta lobes there "
+                     "are not expanded")
+    slots = len(components)
+    for _, tree in expanded:
+        slots = max(slots, len(_expand_count(tree)))
+    return SceneLobes(tuple(sorted(components)), expanded, null, slots, bsdfs, list(dict.fromkeys(notes)))
+
+
+def _expand_count(node: Node) -> list:
+    """The lobes an expansion yields (by structure, no interaction needed)."""
+    if node.kind == "leaf":
+        return [k for k in range(node.bsdf.component_count()) if has_any(node.bsdf.flags(k), DELTA)]
+    return [x for child in node.nested for x in _expand_count(child)]
