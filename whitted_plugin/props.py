@@ -1,43 +1,116 @@
 """Reading plugin properties: a constant or a texture, evaluated alike at a surface interaction.
 
 Constants are not turned into texture plugins: creating plugins from inside a plugin's
-constructor re-enters Mitsuba's scene parser, which breaks parallel scene loading.
+constructor re-enters Mitsuba's scene parser, which breaks parallel scene loading. A constant is
+kept instead as a Dr.Jit array member (``mi.Color3f`` or ``mi.Float`` of width 1) that
+``mi.traverse`` exposes and ``params.update()`` changes in place, plus a Python copy of its value.
+
+Evaluation uses the Python copy as a literal (the kernel is exactly the one a plain constant gives:
+Dr.Jit folds it and ``dr.power`` with an integral literal exponent multiplies) unless the member
+has gradients enabled; then it uses the member itself, so derivatives reach it.
 """
 
 from __future__ import annotations
 
+import drjit as dr
 import mitsuba as mi
 
 
+def _rgb(value, name: str) -> list[float]:
+    if isinstance(value, (int, float)):
+        return [float(value)] * 3
+    try:
+        rgb = [float(v) for v in value]
+    except TypeError:
+        rgb = []
+    if len(rgb) != 3:
+        raise ValueError(f"property '{name}' must be a float, an RGB triple or a texture, got {value!r}")
+    return rgb
+
+
 class Param:
-    """A BSDF parameter: an ``mi.Texture`` or a constant colour."""
+    """A spectrum parameter: an ``mi.Texture`` or a constant colour (a differentiable ``mi.Color3f``).
+
+    ``mi.traverse`` names a constant ``name`` and a texture's own parameters ``name.*`` (e.g.
+    ``name.data`` for a bitmap). (Not ``name.value``: Mitsuba tells a node only the last part of a
+    dotted key, so a member must have a name without dots.)
+    """
 
     def __init__(self, value, name: str = "value"):
+        self.name = name
         if isinstance(value, mi.Texture):
-            self.texture, self.constant = value, None
+            self.texture, self.value, self.constant = value, None, None
             return
-        if isinstance(value, (int, float)):
-            rgb = [float(value)] * 3
-        else:
-            rgb = [float(v) for v in value]
-            if len(rgb) != 3:
-                raise ValueError(f"property '{name}' must be a float, an RGB triple or a texture, got {value!r}")
-        self.texture, self.constant = None, rgb
+        self.texture = None
+        self.constant = _rgb(value, name)
+        self.value = mi.Color3f(*self.constant)
 
     def eval(self, si: mi.SurfaceInteraction3f, active=True) -> mi.Color3f:
         if self.texture is not None:
             return mi.Color3f(self.texture.eval(si, active))
+        if dr.grad_enabled(self.value):
+            return mi.Color3f(self.value)
         return mi.Color3f(*self.constant)
 
-    def mean(self) -> float:
-        return float(self.texture.mean()) if self.texture is not None else sum(self.constant) / 3
+    def grad_enabled(self) -> bool:
+        return self.texture is None and dr.grad_enabled(self.value)
+
+    def max(self) -> float | None:
+        """The largest channel of a constant; ``None`` for a texture (no scalar summary is taken of it)."""
+        return None if self.texture is not None else max(self.constant)
+
+    def may_be_positive(self) -> bool:
+        """Conservative: a texture may be positive somewhere (its lobe must stay in the flags)."""
+        return self.texture is not None or max(self.constant) > 0
 
     def is_spatially_varying(self) -> bool:
         return self.texture is not None and self.texture.is_spatially_varying()
 
-    def traverse(self, callback, name: str) -> None:
+    def set_constant(self, rgb) -> None:
+        """Change a constant in place (the traversed member stays the same object)."""
+        rgb = _rgb(rgb, self.name)
+        self.value.x, self.value.y, self.value.z = (mi.Float(c) for c in rgb)
+        self.constant = rgb
+
+    def changed(self, keys) -> bool:
+        """Whether ``parameters_changed(keys)`` concerns this parameter; re-reads a constant's value."""
+        hit = self.name in keys
+        if hit and self.texture is None:
+            rgb = [float(c) for c in self.value.numpy().reshape(3, -1)[:, 0]]
+            if rgb != self.constant:
+                self.constant = rgb
+        return hit
+
+    def traverse(self, callback, flags=mi.ParamFlags.Differentiable) -> None:
         if self.texture is not None:
-            callback.put(name, self.texture, mi.ParamFlags.Differentiable)
+            callback.put(self.name, self.texture, flags)
+        else:
+            callback.put(self.name, self.value, flags)
+
+
+class ScalarParam:
+    """A float parameter kept as a differentiable ``mi.Float`` member (``mi.traverse`` key ``name``)."""
+
+    def __init__(self, value: float, name: str):
+        self.name = name
+        self.constant = float(value)
+        self.value = mi.Float(self.constant)
+
+    def eval(self):
+        """The value: a Python float (a literal in the kernel) unless gradients are enabled on it."""
+        return mi.Float(self.value) if dr.grad_enabled(self.value) else self.constant
+
+    def grad_enabled(self) -> bool:
+        return dr.grad_enabled(self.value)
+
+    def changed(self, keys) -> bool:
+        hit = self.name in keys
+        if hit:
+            self.constant = float(self.value.numpy().ravel()[0])
+        return hit
+
+    def traverse(self, callback, flags=mi.ParamFlags.Differentiable) -> None:
+        callback.put(self.name, self.value, flags)
 
 
 def read_param(props: mi.Properties, name: str, default) -> Param | None:
