@@ -61,6 +61,7 @@ class Setting:
     soft_max: float | None = None
     usd: bool = True
     item: str = "name"  # what one entry of a list setting is called in messages
+    also: tuple = ()  # values accepted outside the range, with a meaning of their own (max_depth -1)
     blender_from: str = ""  # where the add-on derives the value from, when it has no property of its own
 
     @property
@@ -83,9 +84,11 @@ class Setting:
     def check(self, v: Any) -> None:
         values = v if self.kind == "rgb" else (v,) if self.kind in ("int", "float") else ()
         for x in values:
+            if x in self.also:
+                continue
             if self.minimum is not None and (x <= self.minimum if self.above else x < self.minimum):
-                raise SettingError(f"'{self.name}' must be {'>' if self.above else '>='} {_num(self.minimum)}, "
-                                   f"got {_show(v)}")
+                raise SettingError(f"'{self.name}' must be {'>' if self.above else '>='} {_num(self.minimum)}"
+                                   f"{''.join(f' or {_num(a)}' for a in self.also)}, got {_show(v)}")
             if self.maximum is not None and x > self.maximum:
                 raise SettingError(f"'{self.name}' must be <= {_num(self.maximum)}, got {_show(v)}")
 
@@ -115,7 +118,7 @@ class Setting:
             parts.append(f"{'>' if self.above else '>='} {_num(self.minimum)}")
         if self.maximum is not None:
             parts.append(f"<= {_num(self.maximum)}")
-        return ", ".join(parts)
+        return ", ".join(parts) + "".join(f", or {_num(a)}" for a in self.also)
 
 
 def _num(x) -> str:
@@ -228,10 +231,12 @@ AA_MODES = ("sampler", "grid", "jitter", "adaptive")
 AOVS = ("depth", "normal", "albedo", "rays")
 
 SETTINGS: tuple[Setting, ...] = (
-    Setting("max_depth", "int", 8, "Longest chain of rays, the eye ray included.",
-            "A chain lights up to `max_depth` hits and the last spawns nothing; equals `path` with "
-            "`max_depth + 1` where light is not seen along the last ray.",
-            minimum=1, cli="--max-depth", metavar="D", blender="Max Depth", soft_max=64),
+    Setting("max_depth", "int", 8, "Longest chain of rays, the eye ray included (-1: unlimited).",
+            "A chain shades up to `max_depth` hits and the last spawns nothing. This is Mitsuba's `path` "
+            "with `max_depth + 1` (computing Whitted's transport) less one thing `path` adds: emitters "
+            "seen along a mirror or refracted direction of the last hit. -1 traces until no ray is alive, "
+            "at most 1024 rays deep (a closed mirror box would never end).",
+            minimum=1, also=(-1,), cli="--max-depth", metavar="D", blender="Max Depth", soft_max=64),
     Setting("shading", "choice", "physical", "The illumination model.",
             "`physical`: the scene's BSDFs and emitters in their units; `classic`: the seed's model "
             "`c_r c_a + Σ S_i (c_r c_l max(0, n·l) + c_l c_p max(0, h·n)^p)` without 1/π (other BSDFs "

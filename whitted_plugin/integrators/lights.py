@@ -104,7 +104,8 @@ class Lighting:
             value = f * c_l
             lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
             shadow, n = self.visibility(scene, lobes, si, ds, lit)
-            return L + dr.select(lit, value * shadow, 0.0), rays + n
+            # Where the shadow ray is blocked the light adds nothing, even from an infinite emitter (0 x inf).
+            return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
 
         if len(table.groups) <= INLINE_LIGHTS:
             # Few lights: each one's code inline, called directly (no virtual call).

@@ -11,7 +11,7 @@ import numpy as np
 from .. import settings
 from ..sampling import FrameStats, pattern_for
 from .film import aov_channel_names, aov_values
-from .frame import render_frame
+from .frame import render_frame, widen
 from .lights import Lighting, LightTable, build_light_table
 from .lobes import SceneLobes, scene_lobes
 from .wavefront import Wavefront
@@ -37,6 +37,11 @@ also takes ``progress(fraction) -> stop?``; ``sample()`` (what Mitsuba's ``aov``
 the like call) traces the same trees, keyed by numbers drawn from the sampler it is given. Both go
 through :meth:`trace`.
 """
+
+
+# max_depth = -1: the tree is traced until no ray is alive, but never deeper than this (a ray
+# between two parallel mirrors lives forever).
+UNLIMITED_DEPTH = 1024
 
 
 def seed_value(seed) -> int:
@@ -67,8 +72,9 @@ def define() -> type:
             self.config = settings.parse_properties(props)
             c = self.config
             self.pattern = pattern_for(c)
-            lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * c.max_depth, 8))
-            self.wavefront = Wavefront(c.max_depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
+            depth = UNLIMITED_DEPTH if c.max_depth == -1 else c.max_depth
+            lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8))
+            self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
             self._table: LightTable | None = None
             self._lobes: SceneLobes | None = None
             self.stats = FrameStats()  # what the last render() cost
@@ -144,7 +150,8 @@ def define() -> type:
         def sample(self, scene, sampler, ray, medium=None, active=True):
             """One tree per lane, its random numbers keyed by the sampler (so a new sampler seed is a
             new set of samples); depth is measured from the ray's origin."""
-            result = self.trace(scene, mi.Ray3f(ray), 0, sample_ids(sampler))
+            ids = sample_ids(sampler)
+            result = self.trace(scene, widen(mi.Ray3f(ray), dr.width(ids)), 0, ids)
             return result.L, result.valid, aov_values(self.config.aovs, result)
 
         def to_string(self):
