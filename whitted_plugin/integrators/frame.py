@@ -21,6 +21,19 @@ from .film import Film
 TraceFn = Callable[..., object]
 
 
+def widen(ray: mi.RayDifferential3f, n: int) -> mi.RayDifferential3f:
+    """``ray`` with one lane per sample (``n``).
+
+    A sensor that ignores the film position (``radiancemeter``; ``distant`` aimed at a point) gives
+    one ray for every sample. Traced as is, each per-pixel reduction sees one value, and a tree
+    whose random numbers are keyed per sample (area lights) mixes a width-1 ray with width-``n``
+    keys in one symbolic call, for which Dr.Jit 1.5 emits invalid LLVM IR and aborts the process.
+    """
+    if dr.width(ray) >= n:
+        return ray
+    return dr.gather(type(ray), ray, dr.zeros(mi.UInt32, n))
+
+
 def camera_rays(sensor: mi.Sensor, pos: mi.Point2f, lens: mi.Point2f | None = None, time: mi.Float | None = None):
     """Rays through continuous film positions, lens positions (default: the lens centre) and times
     (default: the shutter's opening); returns ``(rays, weights)``."""
@@ -30,7 +43,12 @@ def camera_rays(sensor: mi.Sensor, pos: mi.Point2f, lens: mi.Point2f | None = No
     ray, weight = sensor.sample_ray_differential(
         sensor.shutter_open() if time is None else time, 0.0, dr.fma(pos, scale, offset),
         lens if lens is not None else mi.Point2f(0.5))
-    return ray, mi.Color3f(weight)
+    n = dr.width(pos)
+    ray = widen(ray, n)
+    weight = mi.Color3f(weight)
+    if dr.width(weight) != n:
+        weight = dr.gather(mi.Color3f, weight, dr.zeros(mi.UInt32, n))
+    return ray, weight
 
 
 class FrameJob:

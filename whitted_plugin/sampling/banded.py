@@ -2,10 +2,11 @@
 
 They share one render loop: the frame is split into bands of whole rows under the memory budget,
 each band is one wavefront, and a pixel's samples are consecutive lanes. ``sampler`` lets the
-scene's Mitsuba sampler place ``spp`` samples and splats them with the film's filter (a box filter
-sums them directly); ``grid`` puts ``n x n`` samples at cell centres; ``jitter`` moves each inside its
-cell, ``spp`` such grids. Grid and jitter are box filtered. Positions, and everything else random in
-the tree, are keyed by the sample's index in the whole image.
+scene's Mitsuba sampler place ``spp`` samples (as many as the sampler keeps of ``spp``: some round
+it) and splats them with the film's filter (a box filter sums them directly); ``grid`` puts
+``n x n`` samples at cell centres; ``jitter`` moves each inside its cell, ``spp`` such grids. Grid
+and jitter are box filtered. Positions, and everything else random in the tree, are keyed by the
+sample's index in the whole image.
 """
 
 from __future__ import annotations
@@ -71,10 +72,14 @@ class BandedPattern(Pattern):
         """The Mitsuba sampler a band draws from, or None when the pattern needs none."""
         return None
 
+    def sample_count(self, sensor: mi.Sensor, spp: int) -> int:
+        """The render call's ``spp`` as this pattern uses it (the sampler pattern lets the sampler round it)."""
+        return spp
+
     def render(self, job, spp: int) -> None:
         film = job.film
         w, h = film.size
-        spp_px = self.samples_per_pixel(spp)
+        spp_px = self.samples_per_pixel(self.sample_count(job.sensor, spp))
         b = self.border(film.mi_film)
         bands = plan_bands(h + 2 * b, w + 2 * b, spp_px, job.budget_mb, job.seed)
         box = self.box_filtered(film.mi_film)
@@ -118,8 +123,17 @@ class SamplerPattern(BandedPattern):
     def lens_sample(self, index, sampler, seed) -> mi.Point2f:
         return sampler.next_2d()
 
+    def sample_count(self, sensor: mi.Sensor, spp: int) -> int:
+        """The count the sampler takes for ``spp``, as Mitsuba's own render() does: it asks the sampler
+        for ``spp`` and uses what it keeps (``stratified`` rounds 10 up to 16, ``orthogonal`` 16 up to
+        25, ``ldsampler`` to a power of two)."""
+        sampler = sensor.sampler().clone()
+        sampler.set_sample_count(spp)
+        return int(sampler.sample_count())
+
     def prepare_sampler(self, sensor: mi.Sensor, seed: int, spp: int, lanes: int) -> mi.Sampler:
-        """A clone of the sensor's sampler, seeded for a wavefront of ``lanes`` samples, ``spp`` per pixel."""
+        """A clone of the sensor's sampler, seeded for a wavefront of ``lanes`` samples, ``spp`` per pixel
+        (a count the sampler keeps: see :meth:`sample_count`)."""
         sampler = sensor.sampler().clone()
         sampler.set_sample_count(spp)
         sampler.set_samples_per_wavefront(spp)
