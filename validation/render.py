@@ -81,20 +81,31 @@ def render_moments(scene_dict: dict, nested: dict, spp: int, seed: int = 0) -> M
     """
     ensure_variant()
     scene = mi.load_dict(with_integrator(scene_dict, {"type": "moment", "nested": nested}))
+    return _moments(scene, scene.integrator(), spp, seed)
+
+
+def scene_moments(scene: mi.Scene, nested: mi.Integrator, spp: int, seed: int = 0) -> Moments:
+    """:func:`render_moments` for a scene already loaded: ``nested`` (a loaded integrator, the
+    scene's own or another) inside a ``moment`` integrator, the scene left as it is."""
+    ensure_variant()
+    return _moments(scene, mi.load_dict({"type": "moment", "nested": nested}), spp, seed)
+
+
+def _moments(scene: mi.Scene, integrator: mi.Integrator, spp: int, seed: int) -> Moments:
+    import time
+
     w, h = scene.sensors()[0].film().crop_size()
     per_pass = max(1, min(spp, MAX_LANES // (w * h)))
     passes = -(-spp // per_pass)
     per_pass = -(-spp // passes)
-    names = list(scene.integrator().aov_names())
+    names = list(integrator.aov_names())
     i_m1 = [names.index(f"nested.{c}") for c in "XYZ"]
     i_m2 = [names.index(f"m2_nested.{c}") for c in "XYZ"]
-    import time
-
     t0 = time.perf_counter()
     m1 = np.zeros((h, w, 3))
     m2 = np.zeros((h, w, 3))
     for k in range(passes):
-        img = mi.render(scene, spp=per_pass, seed=seed * 100003 + k)
+        img = mi.render(scene, integrator=integrator, spp=per_pass, seed=seed * 100003 + k)
         arr = np.array(img, dtype=np.float64)
         base = arr.shape[2] - len(names)
         m1 += arr[..., [base + i for i in i_m1]]

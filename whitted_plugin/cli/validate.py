@@ -1,5 +1,10 @@
 """``whitted validate [--suite quick|full] [--report DIR] [--only NAME]``: run the validation suite.
 
+``whitted validate SCENE... [--report DIR] [--resolution WxH] [--spp N]`` (scene mode): render each
+Mitsuba XML or USD scene with ``whitted`` and with Mitsuba's ``path`` made to compute Whitted's
+transport (``validation/scene_check.py``), and report the per-pixel Z-test, the mean error, a heat
+map and the plugins approximated, in the suite's HTML report.
+
 Exit status 0 only when every case passes (skipped cases, with their reason printed, do not fail
 the suite), 1 when one fails, 2 on a usage error.
 """
@@ -8,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 
+from .render import _positive, parse_resolution
+
 SUITES = ("quick", "full")
 
 
@@ -15,8 +22,16 @@ def add_parser(sub) -> None:
     p = sub.add_parser("validate", help="run the validation suite and write its report",
                        description="Check the renderer against closed forms, Mitsuba's integrators and Blender, "
                                    "and write an HTML report with images and results.json.")
-    p.add_argument("--suite", choices=SUITES, default="quick",
+    p.add_argument("scenes", nargs="*", metavar="SCENE",
+                   help="Mitsuba XML or USD scenes to check against Mitsuba's path with Whitted's transport "
+                        "(scene mode; without SCENE the suite runs)")
+    p.add_argument("--suite", choices=SUITES, default=None,
                    help="quick: small images for CI; full: the same cases at report quality (default: quick)")
+    p.add_argument("--resolution", type=parse_resolution, metavar="WxH",
+                   help="scene mode: image size (default: the scene's, its longer side at most 128)")
+    p.add_argument("--spp", type=_positive, default=1024, metavar="N",
+                   help="scene mode: samples per pixel of the path reference; whitted takes N/8, at least 4 "
+                        "(default: 1024)")
     p.add_argument("--report", metavar="DIR", help="folder for index.html, results.json and the images")
     p.add_argument("--only", metavar="NAME", action="append",
                    help="run only this case (repeatable; a prefix selects every case it starts)")
@@ -33,6 +48,51 @@ def _select(cases, names):
     return chosen
 
 
+def _progress_line(r) -> str:
+    line = f"{r.status.upper():5s} {r.case.name:28s} {r.seconds:6.2f} s"
+    if r.outcome is not None:
+        bad = [m for m in r.outcome.metrics if not m.passed]
+        if bad:
+            line += "  " + "; ".join(f"{m.name} = {m.value:.4g} (want {m.tolerance_text()})" for m in bad)
+    elif r.reason:
+        line += "  " + r.reason.splitlines()[0]
+    return line
+
+
+def _run_scenes(args: argparse.Namespace) -> int:
+    import time
+
+    from whitted_plugin.validation import scene_check
+    from whitted_plugin.validation.report import write_report
+    from whitted_plugin.validation.runner import SuiteRun
+
+    t0 = time.perf_counter()
+    suite = SuiteRun("scene")
+    for name in args.scenes:
+        r = scene_check.run(name, args.resolution, args.spp)
+        suite.runs.append(r)
+        if not args.quiet:
+            print(_progress_line(r), flush=True)
+            if r.outcome is not None:
+                for m in r.outcome.metrics:
+                    if m.op == "info" or not m.passed:
+                        continue
+                    print(f"      {m.name} = {m.value:.4g} ({m.tolerance_text()})")
+                for n in r.outcome.notes[1:]:
+                    print(f"      {n}")
+    suite.seconds = time.perf_counter() - t0
+    if args.report is not None:
+        index = write_report(suite, args.report)
+        if not args.quiet:
+            print(f"report: {index}")
+    failed = [r.case.name for r in suite.runs if r.status in ("fail", "error")]
+    verdict = "PASS" if not failed else "FAIL"
+    print(f"validation of {len(suite.runs)} scene{'s' if len(suite.runs) != 1 else ''}: {verdict}, "
+          f"{len(suite.runs) - len(failed)} passed, {len(failed)} failed"
+          f"{' (' + ', '.join(failed) + ')' if failed else ''}, {suite.seconds:.1f} s")
+    return 0 if not failed else 1
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -45,6 +105,18 @@ def run(args: argparse.Namespace) -> int:
         if not (folder if folder.exists() else folder.parent if str(folder.parent) else Path(".")).exists():
             raise UsageError(f"cannot write the report to '{folder}': its parent folder does not exist")
 
+    if args.scenes:
+        if args.suite is not None or args.only or args.list:
+            raise UsageError("SCENE cannot be combined with --suite, --only or --list")
+        for name in args.scenes:
+            path = Path(name)
+            if not path.is_file():
+                raise UsageError(f"cannot read scene '{name}': {'not a file' if path.exists() else 'no such file'}")
+        use_variant(args.variant)
+        return _run_scenes(args)
+    if args.resolution is not None:
+        raise UsageError("--resolution applies to scene mode (give a SCENE)")
+    args.suite = args.suite or "quick"
     use_variant(args.variant)
 
     # The repository's validation/ folder, installed as whitted_plugin.validation (setup.py).
@@ -62,16 +134,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"no case named {', '.join(args.only)}; see 'whitted validate --list'")
 
     def progress(r):
-        if args.quiet:
-            return
-        line = f"{r.status.upper():5s} {r.case.name:28s} {r.seconds:6.2f} s"
-        if r.outcome is not None:
-            bad = [m for m in r.outcome.metrics if not m.passed]
-            if bad:
-                line += "  " + "; ".join(f"{m.name} = {m.value:.4g} (want {m.tolerance_text()})" for m in bad)
-        elif r.reason:
-            line += "  " + r.reason.splitlines()[0]
-        print(line, flush=True)
+        if not args.quiet:
+            print(_progress_line(r), flush=True)
 
     suite = run_suite(cases, QUALITIES[args.suite], progress)
     if args.report is not None:

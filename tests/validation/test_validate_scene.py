@@ -1,0 +1,134 @@
+"""``whitted validate SCENE``: any scene file against Mitsuba's path with Whitted's transport.
+
+Renders are seeded, so each verdict here is reproducible; the sizes are chosen to keep the file
+under a minute on two cores (measured: see the README's "Validation" section).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from whitted_plugin.validation import scene_check
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENES = Path(__file__).resolve().parent / "scenes"
+LIBRARY = ROOT / "usd_scenes"
+
+
+def _whitted(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "whitted_plugin.cli.main", "validate", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_cornell_box_passes_and_writes_the_report(tmp_path):
+    report = tmp_path / "report"
+    proc = _whitted(LIBRARY / "cornell_box.usda", "--resolution", "32x24", "--spp", "1024", "--report", report)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "validation of 1 scene: PASS" in proc.stdout
+    assert "approximated:" in proc.stdout
+    results = json.loads((report / "results.json").read_text())
+    assert results["passed"] is True and results["suite"] == "scene"
+    (case,) = results["cases"]
+    assert case["name"] == "cornell_box.usda" and case["status"] == "pass"
+    names = {m["name"]: m for m in case["metrics"]}
+    assert names["Z-test: smallest per-pixel p-value"]["passed"] is True
+    assert names["mean error (whitted - path) / path"]["passed"] is True
+    assert any(n.startswith("BSDFs: ") for n in case["notes"]), case["notes"]
+    assert any(n.startswith("approximated: ") for n in case["notes"]), case["notes"]
+    files = case["comparisons"][0]["files"]
+    for key in ("test", "ref", "diff"):  # rendered, reference and the heat map
+        assert (report / files[key]).stat().st_size > 0
+    assert "cornell_box.usda" in (report / "index.html").read_text()
+
+
+def test_a_wrong_image_fails_with_a_clear_verdict():
+    # Wrong by construction: min_weight 0.95 drops every refraction of the glass sphere. (The
+    # composites this test first used, mask and blendbsdf around a mirror, are right since.)
+    proc = _whitted(SCENES / "glass_min_weight.xml", "--resolution", "16x12", "--spp", "256")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    first = proc.stdout.splitlines()[0]
+    assert first.startswith("FAIL  glass_min_weight.xml"), proc.stdout
+    assert "Z-test: smallest per-pixel p-value" in first and "mean error (whitted - path) / path" in first
+    assert proc.stdout.rstrip().splitlines()[-1].startswith("validation of 1 scene: FAIL, 0 passed, 1 failed")
+
+
+@pytest.mark.parametrize("scene", ["mask_conductor.xml", "blend_mirror.xml"])
+def test_composites_around_a_mirror(scene):
+    """A mask of opacity 1 and a half-and-half blend around a mirror (issue 10's silent errors)."""
+    run = scene_check.run(SCENES / scene, (16, 12), 512)
+    assert run.status == "pass", (run.reason, [(m.name, m.value) for m in run.outcome.metrics] if run.outcome else None)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["no/such/scene.xml"], "cannot read scene 'no/such/scene.xml': no such file"),
+    ([SCENES / "mask_conductor.xml", "--suite", "quick"], "SCENE cannot be combined with --suite"),
+    ([SCENES / "mask_conductor.xml", "--resolution", "12"], "bad resolution"),
+    (["--resolution", "16x12"], "--resolution applies to scene mode"),
+])
+def test_usage_errors_are_one_line(args, message):
+    proc = _whitted(*args, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
+
+
+# Scenes of the library that do not pass today, each with what is wrong. instanced_spheres takes
+# more than two minutes at any size on two cores (the kernels of 400 instances compile slowly),
+# so it runs only with WHITTED_SLOW=1.
+KNOWN = {
+    "area_spot_lights.usda": "whitted is 3-4x brighter than path in a band of the floor (row 6 of 18 at 24x18): "
+                             "the area and spot lights differ from Mitsuba's",
+}
+SLOW = {"instanced_spheres.usda"}
+LIBRARY_SCENES = sorted(p.name for p in LIBRARY.iterdir() if p.suffix in (".usda", ".xml"))
+
+
+@pytest.mark.parametrize("name", LIBRARY_SCENES)
+def test_every_library_scene_passes(name):
+    if name in SLOW and not os.environ.get("WHITTED_SLOW"):
+        pytest.skip("slow (minutes): set WHITTED_SLOW=1")
+    run = scene_check.run(LIBRARY / name, (16, 12), 512)
+    bad = [(m.name, m.value, m.tolerance_text()) for m in run.outcome.metrics if not m.passed] if run.outcome else \
+        run.reason
+    if name in KNOWN:
+        if run.status == "pass":
+            pytest.fail(f"{name} passes now: remove it from KNOWN ({KNOWN[name]})")
+        pytest.xfail(KNOWN[name])
+    assert run.status == "pass", bad
+
+
+def test_plugin_table_script_on_two_plugins(tmp_path):
+    out = tmp_path / "table.md"
+    proc = subprocess.run([sys.executable, "scripts/plugin_table.py", "--only", "conductor,mask", "--output", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    text = out.read_text()
+    assert "| bsdf | `conductor` | exact" in text, text
+    assert "| bsdf | `mask` |" in text, text
+
+
+# The third-party corpus (109 files) takes about 3.5 minutes at 16x12: opt in with WHITTED_CORPUS=1.
+# Measured at 2048 spp: 108 pass. (At 256 spp nine more fail the Z-test by a few pixel-channels:
+# under a dome light a shadowed pixel's variance is underestimated from few samples.)
+CORPUS = ROOT / "tests" / "data" / "usd-corpus"
+KNOWN_CORPUS = {
+    "zero_extent.usda": "whitted renders the whole image black (camera rays only) where path sees the dome",
+}
+
+
+@pytest.mark.skipif(not os.environ.get("WHITTED_CORPUS"), reason="minutes: set WHITTED_CORPUS=1")
+def test_usd_corpus():
+    files = sorted(p for p in CORPUS.rglob("*") if p.suffix in (".usd", ".usda", ".usdc", ".usdz"))
+    failed = {}
+    for path in files:
+        run = scene_check.run(path, (16, 12), 2048)
+        if run.status != "pass":
+            failed[path.name] = run.reason.splitlines()[0] if run.reason else \
+                [(m.name, m.value) for m in run.outcome.metrics if not m.passed]
+    print(f"{len(files) - len(failed)} of {len(files)} corpus files pass; failing: {sorted(failed)}")
+    assert set(failed) <= set(KNOWN_CORPUS), {k: v for k, v in failed.items() if k not in KNOWN_CORPUS}

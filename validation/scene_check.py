@@ -1,0 +1,286 @@
+"""Validation of any scene file: ``whitted`` against Mitsuba's ``path`` made to compute Whitted's transport.
+
+``whitted validate SCENE`` (scene mode) loads a Mitsuba XML or USD scene once, as ``whitted``
+renders it (:func:`whitted_plugin.scene_io.load_scene`), and renders it twice through Mitsuba's
+``moment`` integrator:
+
+* with the scene's ``whitted`` integrator, at ``spp_test`` samples per pixel;
+* with ``path`` (``max_depth`` one more than whitted's, Russian roulette pushed past it, the same
+  ``hide_emitters``) after every shape's BSDF has been wrapped in the Whitted-transport wrapper of
+  :mod:`whitted_plugin.reference` (``Shape.set_bsdf``; the originals are put back afterwards), at
+  ``spp_ref`` samples per pixel. Scenes with instances are rebuilt from their scene dictionary with
+  the wrapper inside the shape groups (USD only).
+
+The two are compared as the suite's ``mitsuba_path_*`` cases compare them (validation/metrics.py):
+the per-pixel two-sample Z-test with Sidak's correction, and the relative mean error against 4
+standard errors of noise. The case also lists the scene's plugins (shapes, BSDFs, emitters, sensor,
+sampler, film, filter) and what the integrator approximates in them.
+
+Settings that have no counterpart in ``path`` (``shading classic``, an ``ambient`` term,
+``shadows transmissive``) are set to their physical values for the comparison, and the case says
+so: those models are checked by the suite's closed-form cases, not here.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mitsuba as mi
+import numpy as np
+
+from whitted_plugin import reference
+
+from . import render as R
+from .case import Case, Comparison, Outcome
+from .cases.against_mitsuba import _erfcinv
+from .metrics import Metric, mean_error_noise, mean_relative_error, signed_mean_relative_error, z_test
+from .runner import CaseRun
+
+ALPHA = 0.01
+MAX_SIDE = 128          # default resolution: the scene's own, scaled down to this longer side
+NOISE_SE = 4.0          # the mean error is within noise when within this many standard errors
+# Settings whose model path cannot compute, and the value the comparison uses instead.
+PHYSICAL = {"shading": "physical", "ambient": 0.0, "shadows": "opaque"}
+
+# XYZ (the moment integrator's AOVs) to linear sRGB, for the images of the report.
+_XYZ_TO_RGB = np.array([[3.240479, -1.537150, -0.498535],
+                        [-0.969256, 1.875991, 0.041556],
+                        [0.055648, -0.204043, 1.057311]])
+
+
+@dataclass
+class Inventory:
+    """The plugins of a loaded scene by kind (class names, as Mitsuba reports them)."""
+
+    shapes: list[str] = field(default_factory=list)
+    bsdfs: list[str] = field(default_factory=list)
+    emitters: list[str] = field(default_factory=list)
+    sensor: list[str] = field(default_factory=list)
+    approximations: list[str] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        def fmt(names):
+            counts = {}
+            for n in names:
+                counts[n] = counts.get(n, 0) + 1
+            return ", ".join(f"{n}" + (f" x{c}" if c > 1 else "") for n, c in counts.items()) or "none"
+
+        out = [f"shapes: {fmt(self.shapes)}", f"BSDFs: {fmt(self.bsdfs)}", f"emitters: {fmt(self.emitters)}",
+               f"sensor, sampler, film, filter: {', '.join(self.sensor)}"]
+        out += [f"approximated: {a}" for a in self.approximations] or ["approximated: none known"]
+        return out
+
+
+def _name(obj) -> str:
+    """Mitsuba's class name; for a plugin written in Python (class name "BSDF" and the like) its class."""
+    name = obj.class_name()
+    return type(obj).__name__ if name in ("BSDF", "Emitter", "Shape", "Integrator", "Sensor") else name
+
+
+def _flag(obj, flag) -> bool:
+    return mi.has_flag(obj.flags(), flag)
+
+
+def inventory(scene: mi.Scene) -> Inventory:
+    """Walk the scene's objects: shapes and their BSDFs, emitters, the first sensor and its parts,
+    and the integrator's own list of approximations when it has one (``integrator.approximations``,
+    a list or a function of the scene)."""
+    inv = Inventory()
+    smooth = set()
+    for shape in scene.shapes():
+        inv.shapes.append(_name(shape))
+        bsdf = shape.bsdf()
+        if bsdf is None:
+            continue
+        name = _name(bsdf)
+        inv.bsdfs.append(name)
+        if _flag(bsdf, mi.BSDFFlags.Smooth) and not _flag(bsdf, mi.BSDFFlags.DiffuseReflection) \
+                and name not in ("WhittedBSDF",):
+            smooth.add(name)
+    for e in scene.emitters():
+        inv.emitters.append(_name(e))
+    sensor = scene.sensors()[0]
+    film = sensor.film()
+    inv.sensor = [sensor.class_name(), sensor.sampler().class_name(), film.class_name(), film.rfilter().class_name()]
+    integ = scene.integrator()
+    listed = getattr(integ, "approximations", None)
+    if callable(listed):
+        listed = listed(scene)
+    if listed:
+        inv.approximations += [str(a) for a in listed]
+    if smooth:
+        inv.approximations.append(
+            f"{', '.join(sorted(smooth))}: non-delta glossy lobes are lit by shadow rays only and gather no "
+            "indirect light (Whitted's transport; exact against the wrapped path)")
+    return inv
+
+
+@dataclass
+class Prepared:
+    scene: mi.Scene
+    config: object            # the whitted integrator's parsed settings
+    notes: list[str]
+    source: Path
+    resolution: tuple[int, int] | None
+
+
+def load(path: str | Path, resolution: tuple[int, int] | None = None, integrator: dict | None = None) -> Prepared:
+    """The scene as ``whitted`` renders it, with the comparison's settings (see the module)."""
+    from whitted_plugin.scene_io import LoadOptions, load_scene
+
+    R.ensure_variant()
+    path = Path(path)
+    overrides = dict(integrator or {})
+    notes: list[str] = []
+
+    def _load(res):
+        opts = LoadOptions(integrator=overrides, resolution=res)
+        scene = load_scene(path, opts)
+        return scene, opts
+
+    scene, opts = _load(resolution)
+    if resolution is None:
+        w, h = scene.sensors()[0].film().crop_size()
+        if max(w, h) > MAX_SIDE:
+            k = MAX_SIDE / max(w, h)
+            resolution = (max(1, round(w * k)), max(1, round(h * k)))
+            notes.append(f"rendered at {resolution[0]}x{resolution[1]} (the scene's {w}x{h} scaled down; "
+                         "use --resolution)")
+            scene, opts = _load(resolution)
+    c = scene.integrator().config
+    changed = {}
+    for name, value in PHYSICAL.items():
+        now = getattr(c, name)
+        differs = any(float(v) != 0.0 for v in np.ravel(now)) if name == "ambient" else now != value
+        if differs and name not in overrides:
+            changed[name] = (now, value)
+    if changed:
+        overrides.update({k: v for k, (_, v) in changed.items()})
+        scene, opts = _load(resolution)
+        c = scene.integrator().config
+        for k, (old, new) in changed.items():
+            old_text = ", ".join(f"{float(v):g}" for v in np.ravel(old)) if k == "ambient" else old
+            notes.append(f"{k} {old_text} -> {new} for the comparison: path has no counterpart of that model "
+                         "(it is checked by the suite's closed-form cases)")
+    notes += opts.notes
+    return Prepared(scene, c, notes, path, resolution)
+
+
+def _path_integrator(config) -> mi.Integrator:
+    d = config.max_depth + 1
+    return mi.load_dict({"type": "path", "max_depth": d, "rr_depth": 10 * d,
+                         "hide_emitters": bool(config.hide_emitters)})
+
+
+def _reference_scene(prep: Prepared):
+    """The same scene with every BSDF wrapped: returns (scene, restore) where ``restore()`` undoes it."""
+    shapes = list(prep.scene.shapes())
+    if not any(s.class_name() == "Instance" for s in shapes):
+        saved = [s.bsdf() for s in shapes]
+        for s in shapes:
+            s.set_bsdf(mi.load_dict(reference.wrap(s.bsdf())))
+
+        def restore():
+            for s, b in zip(shapes, saved, strict=True):
+                s.set_bsdf(b)
+
+        return prep.scene, restore
+    if prep.source.suffix.lower() not in (".usd", ".usda", ".usdc", ".usdz"):
+        raise NotImplementedError("scene mode wraps the BSDFs inside instances only for USD scenes")
+    from whitted_plugin import usd
+
+    d = usd.scene_dict(prep.source, resolution=prep.resolution)
+    return mi.load_dict(_wrap_dict(d), parallel=False), lambda: None
+
+
+def _wrap_dict(d: dict) -> dict:
+    """A scene dictionary with the wrapper around every shape's BSDF, shape groups included."""
+    out = {}
+    for key, value in d.items():
+        if isinstance(value, mi.Shape):
+            value.set_bsdf(mi.load_dict(reference.wrap(value.bsdf())))
+        elif isinstance(value, dict) and value.get("type") == "shapegroup":
+            value = _wrap_dict(value)
+        elif isinstance(value, dict) and "bsdf" in value:
+            value = dict(value, bsdf=reference.wrap(value["bsdf"]))
+        elif isinstance(value, dict) and value.get("type") in _SHAPES:
+            value = dict(value, bsdf=reference.wrap({"type": "diffuse"}))
+        out[key] = value
+    return out
+
+
+_SHAPES = {"sphere", "rectangle", "disk", "cube", "cylinder", "obj", "ply", "serialized", "bsplinecurve",
+           "linearcurve", "sdfgrid", "ellipsoids", "ellipsoidsmesh"}
+
+
+def _rgb(xyz: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,hwj->hwi", _XYZ_TO_RGB, xyz).astype(np.float32)
+
+
+def check(path: str | Path, resolution: tuple[int, int] | None = None, spp: int = 256, spp_test: int | None = None,
+          integrator: dict | None = None, seed: int = 0) -> Outcome:
+    """The comparison of one scene file (see the module); ``spp`` is path's, ``spp_test`` whitted's
+    (default ``spp // 8``, at least 4)."""
+    prep = load(path, resolution, integrator)
+    spp_test = spp_test or max(4, spp // 8)
+    cfg = prep.config
+    w = R.scene_moments(prep.scene, prep.scene.integrator(), spp_test, seed=seed)
+    inv = inventory(prep.scene)  # after the render: the integrator lists what that scene needed approximated
+    ref_scene, restore = _reference_scene(prep)
+    try:
+        p = R.scene_moments(ref_scene, _path_integrator(cfg), spp, seed=seed + 1)
+    finally:
+        restore()
+    zt = z_test(w.mean, w.var, w.spp, p.mean, p.var, p.spp, alpha=ALPHA)
+    bias = signed_mean_relative_error(w.mean, p.mean)
+    se = mean_error_noise(w.var, w.spp, p.var, p.spp, float(np.mean(p.mean)))
+    tol = NOISE_SE * se
+    ratio = float(np.mean(w.mean)) / float(np.mean(p.mean)) if float(np.mean(p.mean)) else float("nan")
+    width, height = prep.scene.sensors()[0].film().crop_size()
+    metrics = [
+        Metric("Z-test: smallest per-pixel p-value", zt.min_p, zt.alpha_pixel, ">=",
+               f"alpha {ALPHA} with Sidak's correction over {zt.count} pixel-channels "
+               f"(whitted {w.spp} spp, path {p.spp} spp, moment variances floored at 1e-4)"),
+        Metric("pixel-channels failing the Z-test", float(zt.failing), None, "info", "for reading"),
+        Metric("mean error (whitted - path) / path", bias, -tol, "in",
+               f"noise estimate: {NOISE_SE:g} standard errors of the mean difference (SE = {se:.2e})", upper=tol),
+        Metric("mean |whitted - path| / path", mean_relative_error(w.mean, p.mean), None, "info",
+               "per pixel, noise of both included"),
+        Metric("image mean whitted / path", ratio, None, "info", "for reading"),
+    ]
+    comparisons = [
+        Comparison(f"whitted {w.spp} spp against Whitted-transport path {p.spp} spp", _rgb(w.mean), _rgb(p.mean),
+                   reference_label="path, every BSDF wrapped (Whitted's transport)"),
+        Comparison("z per pixel (max over channels)", zt.z.max(axis=2),
+                   np.full(zt.z.shape[:2], float(np.sqrt(2) * _erfcinv(zt.alpha_pixel))), scalar=True,
+                   test_label="z", reference_label="Sidak critical z"),
+    ]
+    notes = [f"scene {prep.source} at {width}x{height}; whitted max_depth {cfg.max_depth} -> path max_depth "
+             f"{cfg.max_depth + 1}, rr_depth {10 * (cfg.max_depth + 1)}, hide_emitters {bool(cfg.hide_emitters)}"]
+    notes += prep.notes + inv.lines()
+    notes.append(f"whitted {w.seconds:.1f} s, path {p.seconds:.1f} s")
+    out = Outcome(metrics=metrics, comparisons=comparisons, notes=notes)
+    out.inventory = inv  # for the command line and scripts/plugin_table.py
+    return out
+
+
+def case_for(path: str | Path, resolution=None, spp: int = 256, spp_test: int | None = None,
+             integrator: dict | None = None) -> Case:
+    name = Path(path).name
+    return Case(name, "Mitsuba path (scene)",
+                f"{path}: whitted against Mitsuba's path with every BSDF wrapped to compute Whitted's transport "
+                "(per-pixel Z-test with Sidak's correction, mean error within noise).",
+                lambda _q: check(path, resolution, spp, spp_test, integrator))
+
+
+def run(path, resolution=None, spp: int = 256, spp_test: int | None = None, integrator: dict | None = None) -> CaseRun:
+    """One scene as a suite case: a crash is an ``error`` with its reason, as in the suite."""
+    from .case import QUICK
+    from .runner import run_case
+
+    t0 = time.perf_counter()
+    r = run_case(case_for(path, resolution, spp, spp_test, integrator), QUICK)
+    r.seconds = time.perf_counter() - t0
+    return r
