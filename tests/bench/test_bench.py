@@ -1,4 +1,6 @@
-"""``whitted bench --quick`` as a user runs it: complete and sane output (not a speed)."""
+"""``whitted bench`` as a user runs it, at the smallest sizes that still run every item: complete
+output whose numbers agree with each other and with closed forms. Never a speed: the bench measures
+speeds and memory, the tests only check that every figure was measured and judged consistently."""
 
 from __future__ import annotations
 
@@ -8,21 +10,41 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PNG = b"\x89PNG\r\n\x1a\n"
 
+# The quick mode's items at the smallest sizes that exercise each (the CLI has no size options:
+# the command line below swaps these sizes in for --quick's). The path points span 1..256 spp so
+# that the equal-time fit's cost per sample is measured well above the per-render overhead.
+SIZES = dict(mode="test", repeats=1, limit_repeats=1, throughput_res=64, throughput_spp=1,
+             path_res=48, path_spps=[1, 16, 256], resolutions=[32, 64], resolution_spp=1,
+             triangles=[1_000, 4_000], triangle_res=32, triangle_spp=1, depths=[1, 2], depth_res=32, depth_spp=1,
+             latency_res=32, latency_spp=1, adaptive_res=32, memory=(64, 48, 1))
+WARM_RUNS = 1  # fresh processes on the filled kernel cache (the bench's default is 3)
+BENCH = f"""
+import dataclasses, functools, sys
+from whitted_plugin.bench import runner, scaling
+runner.QUICK = dataclasses.replace(runner.QUICK, **{SIZES!r})
+scaling.latency = functools.partial(scaling.latency, warm_runs={WARM_RUNS})
+from whitted_plugin.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""
+VERDICT = {True: "met", False: "NOT met", None: "n/a"}
 
-def whitted(*args, cwd=ROOT, timeout=600):
-    return subprocess.run([sys.executable, "-m", "whitted_plugin.cli.main", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=timeout)
+
+def whitted(*args, cwd=ROOT, timeout=600, code=None):
+    head = ["-c", code] if code else ["-m", "whitted_plugin.cli.main"]
+    return subprocess.run([sys.executable, *head, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout)
 
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     folder = tmp_path_factory.mktemp("bench")
-    r = whitted("bench", "--quick", "--json", folder / "bench.json", "--plots", folder / "plots")
+    r = whitted("bench", "--quick", "--json", folder / "bench.json", "--plots", folder / "plots", code=BENCH)
     assert r.returncode == 0, r.stderr[-3000:]
     return r, json.loads((folder / "bench.json").read_text()), folder
 
@@ -31,98 +53,206 @@ def positive(x) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
 
 
-def test_table_has_every_item_and_the_targets(quick):
-    r, _, _ = quick
+def test_the_sizes_asked_for_are_the_sizes_run(quick):
+    _, j, _ = quick
+    config = {k: (list(v) if isinstance(v, tuple) else v) for k, v in SIZES.items()}
+    assert {k: j["config"][k] for k in config} == config
+
+
+def test_table_has_every_item_and_every_verdict(quick):
+    r, j, _ = quick
     for heading in ("== 1. limit", "== 2. whitted", "== 3. against Mitsuba path", "== 4. scaling",
                     "== 5. adaptive", "== 6. peak memory", "== targets"):
         assert heading in r.stdout, heading
-    assert "met" in r.stdout
+    # the section's lines, up to the blank line before "figures written to"
+    lines = r.stdout.split("\n== targets\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    assert len(lines) == len(j["targets"]) == 9
+    for line, t in zip(lines, j["targets"], strict=True):
+        # "<target>  <shown>: met" with the JSON's verdict, not "met" somewhere in "NOT met"
+        assert line.startswith(t["target"]) and line.endswith(f"  {t['shown']}: {VERDICT[t['met']]}"), (line, t)
 
 
 def test_machine_variant_and_versions(quick):
     _, j, _ = quick
-    assert j["mode"] == "quick" and j["variant"].endswith("_rgb")
+    assert j["mode"] == "test" and j["variant"].endswith("_rgb")
     assert j["machine"]["cpu"] and j["machine"]["cores"] >= 1 and j["machine"]["ram_bytes"] > 2**28
     for name in ("mitsuba", "drjit", "python", "whitted_plugin"):
         assert j["versions"][name], name
 
 
-def test_limit_is_measured_and_plausible(quick):
-    _, j, _ = quick
-    assert {"classic", "whitted_equivalent"} <= set(j["limit"])
-    for lim in j["limit"].values():
-        for query in ("ray_intersect", "ray_intersect_preliminary", "ray_test"):
-            assert positive(lim[query]["rays_per_s"]) and lim[query]["hits"] > 0
-        # A folded (never run) kernel would look impossibly fast next to the intersection.
-        assert lim["ray_test"]["rays_per_s"] < 10 * lim["ray_intersect"]["rays_per_s"]
-        assert lim["sane"]
+def _hits(scene, spp: int, seed: int) -> tuple[int, int]:
+    """Camera rays of the bench's ray set ``seed``: how many hit (nearest hit) and how many any hit."""
+    import drjit as dr
+
+    from whitted_plugin.bench.limit import primary_rays
+
+    rays = primary_rays(scene.sensors()[0], spp, seed)
+    return int(dr.count(scene.ray_intersect(rays).is_valid())[0]), int(dr.count(scene.ray_test(rays))[0])
 
 
-def test_throughput_is_below_the_limit(quick):
+def test_limit_queries_ran_on_the_rays_they_name(quick):
+    """Every query launched kernels and counted exactly the hits of its rays: the last timed run of
+    each query uses ray set base + limit_repeats (bases 1000, 2000, 3000: bench/limit.py), recast here."""
+    import mitsuba as mi
+
+    import whitted_plugin
+    from whitted_plugin.bench import vs_path
+    from whitted_plugin.bench.common import classic_scene
+
     _, j, _ = quick
-    t = j["throughput"]
-    assert t["rays"] > t["primary"] > 0 and positive(t["median_s"])
-    assert positive(t["rays_per_s"]) and t["rays_per_s"] < 10 * j["limit"]["classic"]["ray_intersect"]["rays_per_s"]
-    assert 0 < t["ratio_to_ray_intersect"] < 10
+    whitted_plugin.set_variant(j["variant"])
+    res, spp, k = SIZES["throughput_res"], SIZES["throughput_spp"], SIZES["limit_repeats"]
+    base, _, with_integrator = vs_path.scenes(res)
+    scenes = {"classic": classic_scene((res, res)),
+              "whitted_equivalent": mi.load_dict(with_integrator(base, {"type": "whitted"}))}
+    assert set(j["limit"]) == set(scenes)
+    for name, scene in scenes.items():
+        lim = j["limit"][name]
+        assert lim["rays"] == res * res * spp and lim["resolution"] == [res, res] and lim["spp"] == spp
+        for query, seed in (("ray_intersect", 1000), ("ray_intersect_preliminary", 2000), ("ray_test", 3000)):
+            assert lim[query]["kernels"] >= 1, (name, query)  # not folded away: a kernel ran
+            assert positive(lim[query]["rays_per_s"]), (name, query)
+            nearest, anyhit = _hits(scene, spp, seed + k)
+            assert nearest == anyhit, (name, query)  # a ray hits something iff it has a nearest hit
+            assert 0 < nearest < lim["rays"], (name, query)  # the view shows geometry and sky
+            assert lim[query]["hits"] == nearest, (name, query)
+        assert lim["test_over_intersect"] == pytest.approx(lim["ray_test"]["rays_per_s"]
+                                                           / lim["ray_intersect"]["rays_per_s"])
+
+
+def test_throughput_counts_the_rays_it_cast(quick):
+    _, j, _ = quick
+    t, res, spp = j["throughput"], SIZES["throughput_res"], SIZES["throughput_spp"]
+    assert t["resolution"] == [res, res] and t["spp"] == spp and t["aa"] == "sampler"
+    assert t["primary"] == res * res * spp  # one camera ray per sample
+    assert t["rays"] > t["primary"] and t["rays_per_primary"] == pytest.approx(t["rays"] / t["primary"])
+    assert positive(t["median_s"]) and positive(t["rays_per_s"]) and t["passes"] >= 1
+    assert t["rays_per_s"] == pytest.approx(t["rays"] / t["min_s"])
+    assert t["ratio_to_ray_intersect"] == pytest.approx(t["rays_per_s"]
+                                                        / j["limit"]["classic"]["ray_intersect"]["rays_per_s"])
     assert t["kernels"]["launched"] > 0
 
 
 def test_against_path(quick):
     _, j, _ = quick
     p = j["vs_path"]
+    assert p["resolution"] == [SIZES["path_res"]] * 2
     points = p["path"]["points"]
-    assert len(points) >= 3 and all(positive(x["rmse"]) and positive(x["median_s"]) for x in points)
+    assert [x["spp"] for x in points] == SIZES["path_spps"]
+    assert all(positive(x["rmse"]) and positive(x["median_s"]) for x in points)
     assert points[-1]["rmse"] < points[0]["rmse"]  # path converges towards the reference
-    assert -0.8 < p["path"]["error_slope_measured"] < -0.2
+    spp, err = [x["spp"] for x in points], [x["rmse"] for x in points]
+    slope = np.polyfit(np.log(spp), np.log(err), 1)[0]
+    assert p["path"]["error_slope_measured"] == pytest.approx(slope)
+    assert -0.8 < slope < -0.2  # Monte Carlo: error ~ spp^-1/2
+    c = p["path"]["error_fit_c"]
+    assert c == pytest.approx(math.exp(np.mean(np.log(np.array(err) * np.sqrt(spp)))))
     assert [w["config"] for w in p["whitted"]] == ["grid 4x4", "adaptive", "sampler 4 spp"]
     for w in p["whitted"]:
-        assert positive(w["rmse"]) and positive(w["median_s"])
-        assert positive(w["equal_time"]["error_ratio"]) and w["equal_time"]["path_spp"] >= 1
-        assert positive(w["same_error"]["path_s"]) and isinstance(w["same_error"]["extrapolated"], bool)
+        eq, same = w["equal_time"], w["same_error"]
+        assert positive(w["rmse"]) and positive(w["median_s"]) and w["rays"] >= w["primary"] > 0
+        assert eq["path_spp"] >= 1 and positive(eq["path_rmse"])
+        assert eq["error_ratio"] == pytest.approx(eq["path_rmse"] / w["rmse"])
+        assert same["path_spp"] == pytest.approx((c / w["rmse"]) ** 2)
+        assert same["extrapolated"] is (same["path_spp"] > max(SIZES["path_spps"]))
 
 
 def test_scaling(quick):
     _, j, _ = quick
     s = j["scaling"]
-    res = [x["resolution"] for x in s["resolution"]["rows"]]
-    assert res[0] == 256 and res[-1] == 2048
-    assert all(positive(x["median_s"]) and x["first_compile_ms"] >= 0 for x in s["resolution"]["rows"])
-    tri = [x["triangles"] for x in s["triangles"]["rows"]]
-    assert tri[0] <= 1100 and tri[-1] >= 900_000 and tri == sorted(tri)
-    assert all(positive(x["median_s"]) and x["limit_sane"] for x in s["triangles"]["rows"])
-    assert math.isfinite(s["triangles"]["slope_time_vs_triangles"]) and s["triangles"]["note"]
-    depths = [x["max_depth"] for x in s["max_depth"]["rows"]]
-    assert depths[0] == 2 and depths[-1] == 16
-    assert all(positive(x["compile_ms"]) and x["kernels_compiled"] > 0 for x in s["max_depth"]["rows"])
+    rows = s["resolution"]["rows"]
+    assert [x["resolution"] for x in rows] == SIZES["resolutions"]
+    for x in rows:
+        assert positive(x["median_s"]) and x["first_compile_ms"] >= 0
+        assert x["primary"] == x["resolution"] ** 2 * SIZES["resolution_spp"]
+    tri = s["triangles"]
+    # uv_sphere(n), k = round(sqrt(n / 4)): k rings of 2k segments, two pole fans of 2k triangles and
+    # k - 2 bands of 4k, 4k (k - 1) triangles (bench/meshes.py)
+    ks = [round(math.sqrt(n / 4)) for n in SIZES["triangles"]]
+    assert [x["triangles"] for x in tri["rows"]] == [4 * k * (k - 1) for k in ks]
+    assert all(positive(x["median_s"]) and x["primary"] == SIZES["triangle_res"] ** 2 * SIZES["triangle_spp"]
+               for x in tri["rows"])
+    assert math.isfinite(tri["slope_time_vs_triangles"]) and tri["note"]
+    depth = s["max_depth"]
+    assert [x["max_depth"] for x in depth["rows"]] == SIZES["depths"]
+    # one fresh process and an empty kernel cache per depth: every one compiles
+    assert all(positive(x["compile_ms"]) and x["kernels_compiled"] > 0 for x in depth["rows"])
     lat = s["latency"]
-    assert lat["resolution"] == [512, 512] and lat["cache_dir_honoured"]
+    assert lat["resolution"] == [SIZES["latency_res"]] * 2 and len(lat["warm_runs"]) == WARM_RUNS
+    assert lat["cache_files_after_cold"] > 0 and lat["cache_dir_honoured"]
     assert positive(lat["cold"]["first_render_s"]) and positive(lat["warm"]["first_render_s"])
+    # the warm processes find the cold one's kernels on disk: fewer compile
     assert all(lat["cold"]["kernels_compiled"] > w["kernels_compiled"] for w in lat["warm_runs"])
+    assert lat["new_resolution"]["resolution"] == [SIZES["latency_res"] - 3] * 2
 
 
 def test_adaptive_against_grid(quick):
     _, j, _ = quick
+    res = SIZES["adaptive_res"]
     rows = j["adaptive"]["rows"]
     assert [r["config"] for r in rows] == ["grid 4x4", "adaptive level 2", "adaptive level 3"]
-    assert rows[0]["primary_per_pixel"] == 16
+    assert rows[0]["primary"] == 16 * res * res and rows[0]["primary_per_pixel"] == 16
     for r in rows:
         assert positive(r["rmse"]) and positive(r["primary"]) and r["rays"] >= r["primary"]
-    assert rows[1]["primary"] < rows[2]["primary"] < 1.5 * rows[0]["primary"]
+        assert r["primary_per_pixel"] == pytest.approx(r["primary"] / (res * res))
+    assert rows[1]["primary"] < rows[2]["primary"]  # a deeper tree casts more
 
 
 def test_memory(quick):
     _, j, _ = quick
-    m = j["memory"]
-    assert m["measured"] == "1920x1080 at 4 spp" and m["is_target_render"] is False
+    m, (w, h, spp) = j["memory"], SIZES["memory"]
+    assert (m["width"], m["height"], m["spp"]) == (w, h, spp) and m["measured"] == f"{w}x{h} at {spp} spp"
+    assert m["is_target_render"] is False
     assert m["peak_rss_mib"] >= m["rss_before_render_mib"] > 0 and m["passes"] >= 1  # a high-water mark
+    assert m["peak_rss_gib"] == pytest.approx(m["peak_rss_mib"] / 1024)
 
 
-def test_targets_are_judged(quick):
+def test_targets_are_judged_by_their_numbers(quick):
+    """Each verdict recomputed from the figures it names, with the thresholds the names state."""
     _, j, _ = quick
-    names = " ".join(t["target"] for t in j["targets"])
-    for word in ("ray_intersect", "max_depth", "latency", "35 %", "3840x2160", "equal-time"):
-        assert word in names, word
-    assert all(t["met"] in (True, False, None) for t in j["targets"])
+    targets = {t["target"]: t for t in j["targets"]}
+    assert len(targets) == len(j["targets"]) == 9
+
+    def judged(name: str, value, met) -> None:
+        t = targets.pop(name)
+        assert t["met"] is met, (name, t)
+        if value is not None:
+            assert t["value"] == pytest.approx(value), (name, t)
+
+    ratio = j["throughput"]["ratio_to_ray_intersect"]
+    judged("rays/s >= 60 % of ray_intersect (classic scene)", ratio, ratio >= 0.60)
+
+    rows = j["scaling"]["max_depth"]["rows"]
+    d, c = [x["max_depth"] for x in rows], [x["compile_ms"] for x in rows]
+    slope = np.polyfit(np.log(d), np.log(c), 1)[0]
+    judged("compile time at most linear in max_depth", slope,
+           bool(slope <= 1.0 and c[-1] / c[0] <= d[-1] / d[0]))
+
+    lat = j["scaling"]["latency"]
+    runs = sorted(x["first_render_s"] for x in lat["warm_runs"])
+    warm = lat["warm"]["first_render_s"]
+    assert warm == runs[len(runs) // 2]  # the median process
+    name = f"warm first-render latency {lat['resolution'][0]}x{lat['resolution'][1]} < 1 s"
+    if lat["resolution"] == [512, 512]:
+        judged(name, warm, warm < 1.0)
+    else:  # the target is at 512x512: a smaller render must not be called a success
+        assert targets[name]["met"] is not True
+        judged(name, warm, targets[name]["met"])
+
+    grid, *adaptive = j["adaptive"]["rows"]
+    for row in adaptive:
+        share = row["primary"] / grid["primary"]
+        judged(f"{row['config']}: <= 35 % primary rays of grid 4x4 at <= its error", share,
+               bool(share <= 0.35 and row["rmse"] <= grid["rmse"]))
+
+    m = j["memory"]
+    judged("3840x2160 16 spp within 3 GiB peak RSS", m["peak_rss_mib"] / 1024,
+           (m["peak_rss_mib"] / 1024 <= 3.0) if (m["width"], m["height"], m["spp"]) == (3840, 2160, 16) else None)
+
+    for w in j["vs_path"]["whitted"]:
+        ratio = w["equal_time"]["path_rmse"] / w["rmse"]
+        judged(f"equal-time error >= 20x lower than path (whitted {w['config']})", ratio, ratio >= 20.0)
+    assert not targets, f"targets nobody checked: {list(targets)}"
 
 
 def test_plots_are_pngs(quick):
@@ -130,7 +260,7 @@ def test_plots_are_pngs(quick):
     for name in ("scaling.png", "adaptive.png"):
         path = folder / "plots" / name
         assert path.read_bytes()[:8] == PNG and path.stat().st_size > 5000
-    assert len(j["plots"]) == 2
+    assert sorted(Path(p).name for p in j["plots"]) == ["adaptive.png", "scaling.png"]
 
 
 def test_unwritable_json_is_a_usage_error(tmp_path):

@@ -8,6 +8,9 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
+from whitted_plugin.validation.cases.analytic import ROUNDING
+from whitted_plugin.validation.references import Camera, lambert, normalize
+
 from .reference_scenes import render_rgb
 
 T = mi.ScalarTransform4f
@@ -31,23 +34,27 @@ def ortho_plane_scene(integrator, plane_bsdf, emitters: dict, extra: dict | None
     })
 
 
+# The sensor of ortho_plane_scene as the validation's reference camera: its rays leave from above the plane points.
+PLANE_CAMERA = Camera(origin=(0, 0.5, 0), target=(0, 0, 0), up=(0, 0, 1), half_width=1.0)
+
+
 def plane_points(res=24):
-    c = (np.arange(res) + 0.5) / res
-    # Looking down -y with +z up: world +x is the image's left (Mitsuba's look_at frame), +z is up.
-    x = (1 - 2 * c)[None, :].repeat(res, 0)
-    z = (1 - 2 * c)[:, None].repeat(res, 1)
-    return x, z
+    """World x and z of the plane point seen at each pixel centre."""
+    o, _ = PLANE_CAMERA.rays(res, res)
+    return o[:, :, 0, 0], o[:, :, 0, 2]
 
 
 def test_point_light_irradiance_on_a_plane_is_inverse_square_cosine():
-    rho, intensity, h = 0.6, 7.0, 1.5
+    rho, intensity, light = 0.6, 7.0, np.array([0.3, 1.5, -0.2])
     s = ortho_plane_scene({"type": "whitted"}, {"type": "diffuse", "reflectance": rho},
-                          {"light": {"type": "point", "position": [0.3, h, -0.2], "intensity": intensity}})
+                          {"light": {"type": "point", "position": light.tolist(), "intensity": intensity}})
     img = render_rgb(s, 1)[..., 0]
     x, z = plane_points()
-    d2 = (x - 0.3) ** 2 + h**2 + (z + 0.2) ** 2
-    expected = rho / math.pi * intensity * h / d2**1.5
-    np.testing.assert_allclose(img, expected, rtol=2e-4)
+    to_light = light - np.stack([x, np.zeros_like(x), z], -1)
+    d2 = np.sum(to_light**2, -1)
+    expected = lambert(rho, intensity / d2[..., None], np.array([0.0, 1.0, 0.0]), normalize(to_light))[..., 0]
+    # float32 rounding (measured 4.5e-7 relative), the bound of the validation's analytic cases
+    np.testing.assert_allclose(img, expected, rtol=ROUNDING)
 
 
 def test_rectangle_area_light_irradiance_matches_the_form_factor():

@@ -318,3 +318,21 @@ def test_cuda_without_a_gpu_is_one_line_naming_the_variant():
     print(msg)
     assert "\n" not in msg and "cuda_ad_rgb" in msg and "jit_init" not in msg
     assert mi.variant() == before
+
+
+def test_eye_rays_stop_at_the_cameras_far_clip_as_direct_does():
+    """A floor reaching past far_clip: beyond it the camera sees nothing (whitted traced eye rays to
+    infinity, and a USD camera's clipping range lit a band of floor that path and direct leave black)."""
+    T = mi.ScalarTransform4f
+    d = {"type": "scene",
+         "sensor": {"type": "perspective", "fov": 60, "far_clip": 4.0,
+                    "to_world": T().look_at(origin=[0, 1, -3], target=[0, 0, 2], up=[0, 1, 0]),
+                    "film": {"type": "hdrfilm", "width": 16, "height": 16, "rfilter": {"type": "box"},
+                             "pixel_format": "rgb"},
+                    "sampler": {"type": "stratified", "sample_count": 1, "jitter": False}},
+         "floor": {"type": "rectangle", "to_world": T().rotate([1, 0, 0], -90).scale(20), "bsdf": {"type": "diffuse"}},
+         "sun": {"type": "directional", "direction": [0, -1, 0.2], "irradiance": 1.0}}
+    ours = np.array(mi.render(mi.load_dict({**d, "integrator": {"type": "whitted"}}), spp=1))
+    ref = np.array(mi.render(mi.load_dict({**d, "integrator": {"type": "direct"}}), spp=1))
+    assert (ref == 0).any() and (ref > 0).any()  # the clip plane crosses the floor in the image
+    np.testing.assert_allclose(ours, ref, rtol=1e-5, atol=1e-7)

@@ -6,6 +6,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from whitted_plugin.validation.references import Camera, intersect_sphere
+
 from .reference_scenes import render_rgb
 
 T = mi.ScalarTransform4f
@@ -75,11 +77,8 @@ def test_triangles_show_no_self_shadowing_acne():
     hit = img > 0
     # Every pixel on the ball faces the light (it shines along the view direction), so none may be black:
     # compare with the silhouette of the unit sphere, shrunk by the tessellation's and a pixel's error.
-    c = (np.arange(64) + 0.5) / 64
-    x, y = np.meshgrid(np.tan(np.radians(15)) * (2 * c - 1), np.tan(np.radians(15)) * (2 * c - 1))
-    # Ray through (x, y, 1) from z = -5 meets the unit sphere when its distance to the centre is < 1.
-    dist = 5 * np.sqrt(x**2 + y**2) / np.sqrt(1 + x**2 + y**2)
-    inside = dist < 0.9
+    o, d = Camera(origin=(0, 0, -5), target=(0, 0, 0), fov_x=30).rays(64, 64)
+    inside = intersect_sphere(o[:, :, 0], d[:, :, 0], (0, 0, 0), 0.9).hit
     assert inside.sum() > 800
     assert hit[inside].all(), f"{(~hit[inside]).sum()} black pixels on the lit triangle sphere"
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from whitted_plugin import usd
+from whitted_plugin.validation import references as ref
 
 W, H = 40, 30
 FOCAL, HAP = 50.0, 36.0  # tenths of a scene unit; only the ratio matters
@@ -48,21 +49,19 @@ def SphereLight "lamp"
 """
 
 
-def _expected_depth() -> np.ndarray:
-    """Ray length from the camera to the sphere (camera frame: +x right, +y up, -z forward)."""
-    tan_x = HAP / (2 * FOCAL)
-    tan_y = tan_x * H / W
-    px = (np.arange(W) + 0.5) / W * 2 - 1
-    py = 1 - (np.arange(H) + 0.5) / H * 2
-    x, y = np.meshgrid(px * tan_x, py * tan_y)
-    d = np.stack([x, y, -np.ones_like(x)], -1)
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    o = np.zeros(3)
-    c = np.array([0.4, 0.2, -5.0])
-    b = d @ (o - c)
-    disc = b * b - (np.dot(o - c, o - c) - 1.0)
-    t = -b - np.sqrt(np.maximum(disc, 0))
-    return np.where(disc > 0, t, 0.0)  # the depth AOV is the distance from the camera
+# The camera in its own frame (+x right, +y up, looking down -z), as the validation's reference camera.
+CAMERA = ref.Camera(origin=(0, 0, 0), target=(0, 0, -1), fov_x=math.degrees(2 * math.atan(HAP / (2 * FOCAL))))
+BALL = (0.4, 0.2, -5.0)  # the sphere's centre in the camera's frame, in metres
+
+
+def _expected_depth() -> tuple[np.ndarray, np.ndarray]:
+    """Ray length from the camera to the sphere at each pixel centre (0 on a miss: the depth AOV is
+    the distance from the camera), and its float32 rounding bound (the validation's)."""
+    o, d = CAMERA.rays(W, H)
+    o, d = o[:, :, 0], d[:, :, 0]
+    hit = ref.intersect_sphere(o, d, BALL, 1.0)
+    t = np.where(hit.hit, hit.t, 0.0)
+    return t, ref.depth_error_bound(o, d, BALL, 1.0) + t * 2.0 ** -23  # + storing as float32
 
 
 @pytest.mark.parametrize("up,mpu", [("Y", 1.0), ("Y", 0.01), ("Z", 1.0), ("Z", 0.01)])
@@ -72,10 +71,11 @@ def test_depth_aov_matches_ray_sphere_distance(write_usda, up, mpu):
     d["sensor"]["sampler"] = {"type": "stratified", "sample_count": 1, "jitter": False}  # pixel centres
     image = mi.render(mi.load_dict(d), spp=1).numpy()
     depth = image[..., -1]
-    expected = _expected_depth()
+    expected, bound = _expected_depth()
     hit = expected > 0
     assert hit.sum() > 200 and (~hit).sum() > 200  # the sphere is off-centre: handedness shows
-    assert np.abs(depth[hit] - expected[hit]).max() < 1e-3
+    # float32 rounding of the quadratic (measured: 1.2 % of the bound, 1.7e-6 m, in every unit and up axis)
+    assert (np.abs(depth[hit] - expected[hit]) <= bound[hit]).all()
     assert np.abs(depth[~hit]).max() == 0.0
 
 

@@ -18,11 +18,11 @@ CORPUS = sorted(p for p in (ROOT / "tests" / "data" / "usd-corpus").rglob("*")
 
 
 def _render(path, res=(24, 16)):
-    t = usd.translate(path, resolution=res)
-    image = mi.render(usd.build(t), spp=1).numpy()
+    spec = usd.read(path, resolution=res)
+    image = mi.render(usd.load_scene(spec), spp=1).numpy()
     assert image.shape[:2] == (res[1], res[0])
     assert np.isfinite(image).all()
-    return image, t.report
+    return image, spec.report
 
 
 def test_library_and_corpus_exist():
@@ -30,11 +30,49 @@ def test_library_and_corpus_exist():
     assert len(CORPUS) >= 100
 
 
-@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
+# One render of the 400-instance scene costs 20 s or more at any resolution and spp (Mitsuba traces the
+# surface-interaction call of every instance at each intersection): it renders below with one instance
+# of each prototype, and loads in full.
+INSTANCED = ROOT / "usd_scenes" / "instanced_spheres.usda"
+
+
+@pytest.mark.parametrize("path", [p for p in SCENES if p != INSTANCED], ids=lambda p: p.name)
 def test_library_scene_renders(path):
     image, report = _render(path)
     assert image[..., :3].mean() > 0.005, "library scenes are lit"
     assert not report.warnings, [str(w) for w in report.warnings]
+
+
+def test_instanced_library_scene_loads_every_instance_and_renders_its_prototypes(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    spec = usd.read(INSTANCED, resolution=(24, 16))
+    assert not spec.report.warnings, [str(w) for w in spec.report.warnings]
+    assert len(usd.load_scene(spec).shapes()) == 400 + 6 + 1  # point instances, towers, the floor
+    # The same file with the point instancer cut to one instance of each prototype, the one nearest
+    # the camera (+z) and the middle of the picture (x = 0); then without them, and without the towers.
+    stage = Usd.Stage.Open(str(INSTANCED))
+    scatter = UsdGeom.PointInstancer(stage.GetPrimAtPath("/World/Scatter"))
+    protos, pos = list(scatter.GetProtoIndicesAttr().Get()), scatter.GetPositionsAttr().Get()
+    keep = [max((i for i, p in enumerate(protos) if p == k), key=lambda i: pos[i][2] - abs(pos[i][0]))
+            for k in range(len(scatter.GetPrototypesRel().GetTargets()))]
+    for attr in (scatter.GetPositionsAttr(), scatter.GetProtoIndicesAttr(), scatter.GetScalesAttr()):
+        values = attr.Get()
+        attr.Set(type(values)([values[i] for i in keep]))
+    files = {}
+    for name, inactive in (("few", None), ("no_scatter", "/World/Scatter"), ("no_towers", "/World/Towers")):
+        if inactive:
+            stage.GetPrimAtPath(inactive).SetActive(False)
+        files[name] = tmp_path / f"{name}.usda"
+        stage.GetRootLayer().Export(str(files[name]))  # the library's file is not written
+        if inactive:
+            stage.GetPrimAtPath(inactive).SetActive(True)
+    (image, report), (no_scatter, _), (no_towers, _) = (_render(files[n]) for n in ("few", "no_scatter", "no_towers"))
+    assert image[..., :3].mean() > 0.005, "library scenes are lit"
+    assert not report.warnings, [str(w) for w in report.warnings]
+    # Both kinds of instance show: removing either changes pixels (measured: 13 and 122 of 384).
+    assert (np.abs(image - no_scatter)[..., :3].max(-1) > 1e-3).sum() >= 6
+    assert (np.abs(image - no_towers)[..., :3].max(-1) > 1e-3).sum() >= 60
 
 
 @pytest.mark.parametrize("path", CORPUS, ids=lambda p: str(p.relative_to(ROOT / "tests" / "data" / "usd-corpus")))

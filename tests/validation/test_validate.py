@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -14,7 +16,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from validation.cases import ALL
+from whitted_plugin.validation.cases import ALL
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -29,22 +31,47 @@ def quick_report():
     shutil.rmtree(folder, ignore_errors=True)
 
 
-def test_quick_suite_runs_and_results_are_complete(quick_report):
+# Every case of the quick suite passes where the test extra is installed. The one case that may be
+# skipped is blender_cycles (it renders with the add-on and with Cycles), and only where Blender's
+# bpy module is not installed; it must then say why.
+MAY_SKIP = {"blender_cycles": "bpy"}
+
+
+def _expected_status(name: str) -> str:
+    module = MAY_SKIP.get(name)
+    return "skip" if module is not None and importlib.util.find_spec(module) is None else "pass"
+
+
+def _judged(m: dict) -> bool:
+    """A metric's verdict from its value, test and tolerance (validation/metrics.py's rule, restated)."""
+    v, tol, op = m["value"], m["tolerance"], m["op"]
+    if op == "info":
+        return True
+    if v is None or not math.isfinite(v):
+        return False
+    return {"<=": lambda: v <= tol, ">=": lambda: v >= tol, "==": lambda: v == tol,
+            "in": lambda: tol <= v <= m["upper"]}[op]()
+
+
+def test_quick_suite_passes_every_case(quick_report):
     proc, report = quick_report
     results = json.loads((report / "results.json").read_text())
     assert [c["name"] for c in results["cases"]] == [c.name for c in ALL]
+    statuses = {c["name"]: c["status"] for c in results["cases"]}
+    assert statuses == {c.name: _expected_status(c.name) for c in ALL}, (
+        {c["name"]: c["reason"].splitlines()[-1] for c in results["cases"] if c["reason"]})
     for case in results["cases"]:
-        assert case["status"] in ("pass", "fail", "skip", "error"), case
-        if case["status"] in ("pass", "fail"):
-            assert case["metrics"], case["name"]
-            for m in case["metrics"]:
-                assert {"name", "value", "tolerance", "op", "basis", "passed"} <= set(m)
-                assert m["basis"], m
-    all_pass = all(c["status"] in ("pass", "skip") for c in results["cases"])
-    assert results["passed"] == all_pass
-    assert proc.returncode == (0 if all_pass else 1), proc.stdout + proc.stderr
-    failing = [c["name"] for c in results["cases"] if c["status"] not in ("pass", "skip")]
-    assert not failing, proc.stdout + proc.stderr
+        if case["status"] == "skip":
+            assert case["reason"].strip(), case["name"]
+            continue
+        checked = [m for m in case["metrics"] if m["op"] != "info"]
+        assert checked, case["name"]
+        for m in case["metrics"]:
+            assert {"name", "value", "tolerance", "op", "basis", "passed"} <= set(m)
+            assert m["basis"], m
+            assert m["passed"] is True and _judged(m), (case["name"], m)
+    assert results["passed"] is True
+    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def test_only_and_exit_status():

@@ -80,10 +80,8 @@ def test_usage_errors_are_one_line(args, message):
 # Scenes of the library that do not pass today, each with what is wrong. instanced_spheres takes
 # more than two minutes at any size on two cores (the kernels of 400 instances compile slowly),
 # so it runs only with WHITTED_SLOW=1.
-KNOWN = {
-    "area_spot_lights.usda": "whitted is 3-4x brighter than path in a band of the floor (row 6 of 18 at 24x18): "
-                             "the area and spot lights differ from Mitsuba's",
-}
+# (area_spot_lights.usda failed here until eye rays kept the camera's far clip.)
+KNOWN: dict[str, str] = {}
 SLOW = {"instanced_spheres.usda"}
 LIBRARY_SCENES = sorted(p.name for p in LIBRARY.iterdir() if p.suffix in (".usda", ".xml"))
 

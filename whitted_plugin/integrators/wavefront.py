@@ -113,7 +113,9 @@ class Wavefront:
         first_hit = None
         for depth in range(self.max_depth):
             first = depth == 0
-            ray_d = mi.Ray3f(queue.o, queue.d, dr.inf, ray.time if first else 0.0, ray.wavelengths)
+            # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
+            ray_d = mi.Ray3f(queue.o, queue.d, ray.maxt if first else dr.inf, ray.time if first else 0.0,
+                             ray.wavelengths)
             si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
             hit = si.is_valid()
             bsdf = si.bsdf(ray_d)

@@ -104,7 +104,8 @@ def define() -> type:
                 self._lobes = scene_lobes(scene)
                 self._lobes.key, self._lobes.shapes = key, shapes
                 for note in self._lobes.notes:
-                    log.warning("whitted: %s", note)
+                    # Instances hide their BSDFs, so that note is a possibility, not a finding: info only.
+                    (log.info if "instances" in note else log.warning)("whitted: %s", note)
             return self._lobes
 
         @property
