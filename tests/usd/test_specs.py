@@ -232,3 +232,15 @@ def test_texture_decode_matches_mitsuba(path):
         assert encoded == bmp.srgb_gamma()
         assert mine.shape == ref.shape and mine.dtype == np.float32
         assert np.abs(mine - ref).max() <= (0.0 if path.suffix == ".exr" else 1e-6)
+
+
+def test_the_default_camera_frames_the_geometry_when_the_authored_extent_is_zero():
+    """usd-wg's zero_extent.usda authors extent [(0,0,0), (0,0,0)] on a 1-unit cube (metersPerUnit 0.01):
+    framing the extent put the camera inside the cube with a far clip of nanometres (a black image)."""
+    from whitted_plugin import usd
+
+    spec = usd.read(CORPUS / "usd-wg/test_assets/schemaTests/usdGeom/extent/zero_extent.usda")
+    origin, target, _ = (np.array(v) for v in spec.camera.look_at)
+    distance = np.linalg.norm(origin - target)
+    assert distance > 0.0087  # outside the cube's bounding sphere (radius sqrt(3)/2 cm)
+    assert spec.camera.far_clip > distance + 0.0087

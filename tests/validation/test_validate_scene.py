@@ -114,9 +114,8 @@ def test_plugin_table_script_on_two_plugins(tmp_path):
 # Measured at 2048 spp: 108 pass. (At 256 spp nine more fail the Z-test by a few pixel-channels:
 # under a dome light a shadowed pixel's variance is underestimated from few samples.)
 CORPUS = ROOT / "tests" / "data" / "usd-corpus"
-KNOWN_CORPUS = {
-    "zero_extent.usda": "whitted renders the whole image black (camera rays only) where path sees the dome",
-}
+# (zero_extent.usda failed here until the default camera framed the geometry read, not the zero extent.)
+KNOWN_CORPUS: dict[str, str] = {}
 
 
 @pytest.mark.skipif(not os.environ.get("WHITTED_CORPUS"), reason="minutes: set WHITTED_CORPUS=1")

@@ -15,7 +15,7 @@ import re
 from pathlib import Path
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade
 
 from ..settings import SettingError, from_usd
 from . import camera as cam
@@ -317,9 +317,7 @@ def read(path, *, frame=None, camera=None, resolution=None) -> StageSpec:
     elif r.cameras:
         sensor = cam.camera_spec(ctx, r.cameras[0], resolution)
     else:
-        bbox = UsdGeom.BBoxCache(ctx.time, [UsdGeom.Tokens.default_, UsdGeom.Tokens.render], True)
-        bounds = bbox.ComputeWorldBound(stage.GetPseudoRoot()).ComputeAlignedRange()
-        sensor = cam.default_camera(ctx, bounds, resolution)
+        sensor = cam.default_camera(ctx, _framing_bounds(ctx, stage, r.items), resolution)
         report.note("the stage has no camera: a default perspective camera frames the stage's bounds")
     if not report.lights:
         r.items.append(LightSpec("default_light", None, "environment",
@@ -329,6 +327,24 @@ def read(path, *, frame=None, camera=None, resolution=None) -> StageSpec:
         file=str(path), up_axis=ctx.up_axis, meters_per_unit=ctx.meters_per_unit,
         time=None if ctx.time.IsDefault() else float(ctx.time.GetValue()), cameras=list(report.cameras),
         camera=sensor, items=r.items, materials=r.materials, integrator=integrator, spp=spp, report=report)
+
+
+def _framing_bounds(ctx: Context, stage: Usd.Stage, items: list) -> Gf.Range3d:
+    """What a default camera frames (scene units): the authored extents (which also cover instances),
+    united with the geometry actually read (an extent can be zero or stale: usd-wg's zero_extent.usda)."""
+    bbox = UsdGeom.BBoxCache(ctx.time, [UsdGeom.Tokens.default_, UsdGeom.Tokens.render], True)
+    bounds = bbox.ComputeWorldBound(stage.GetPseudoRoot()).ComputeAlignedRange()
+    inv = 1.0 / ctx.meters_per_unit
+    for item in items:
+        if isinstance(item, MeshSpec) and len(item.positions):
+            lo, hi = item.positions.min(axis=0) * inv, item.positions.max(axis=0) * inv
+        elif isinstance(item, SphereSpec):
+            c, r = np.asarray(item.center) * inv, item.radius * inv
+            lo, hi = c - r, c + r
+        else:
+            continue
+        bounds.UnionWith(Gf.Range3d(Gf.Vec3d(*map(float, lo)), Gf.Vec3d(*map(float, hi))))
+    return bounds
 
 
 def _valid_path(p: str) -> bool:
