@@ -9,23 +9,19 @@ The table sits between the markers of :data:`whitted_plugin.settings.README_BEGI
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from whitted_plugin import settings  # noqa: E402  (the repository's copy, not an installed one)
+from readme_section import README, replaced, write  # noqa: E402  (beside this script)
 
-README = ROOT / "README.md"
+from whitted_plugin import settings  # noqa: E402  (the repository's copy, not an installed one)
 
 
 def updated(text: str) -> str:
-    pattern = re.compile(re.escape(settings.README_BEGIN) + ".*?" + re.escape(settings.README_END), re.S)
-    if not pattern.search(text):
-        raise SystemExit(f"update_readme: {README} has no generated settings table (markers missing)")
-    return pattern.sub(lambda _: settings.readme_section(), text)
+    return replaced(text, settings.README_BEGIN, settings.README_END, settings.readme_section(), "settings table")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,9 +36,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         return 0
     if new != text:
-        tmp = README.with_suffix(".md.tmp")
-        tmp.write_text(new)
-        tmp.replace(README)
+        write(new)
     return 0
 
 

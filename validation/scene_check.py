@@ -33,9 +33,9 @@ import numpy as np
 from whitted_plugin import reference
 
 from . import render as R
-from .case import Case, Comparison, Outcome
-from .cases.against_mitsuba import _erfcinv
-from .metrics import Metric, mean_error_noise, mean_relative_error, signed_mean_relative_error, z_test
+from .case import Case, Outcome
+from .cases.against_mitsuba import path_comparison
+from .metrics import Metric, mean_relative_error
 from .runner import CaseRun
 
 ALPHA = 0.01
@@ -233,29 +233,15 @@ def check(path: str | Path, resolution: tuple[int, int] | None = None, spp: int 
         p = R.scene_moments(ref_scene, _path_integrator(cfg), spp, seed=seed + 1)
     finally:
         restore()
-    zt = z_test(w.mean, w.var, w.spp, p.mean, p.var, p.spp, alpha=ALPHA)
-    bias = signed_mean_relative_error(w.mean, p.mean)
-    se = mean_error_noise(w.var, w.spp, p.var, p.spp, float(np.mean(p.mean)))
-    tol = NOISE_SE * se
-    ratio = float(np.mean(w.mean)) / float(np.mean(p.mean)) if float(np.mean(p.mean)) else float("nan")
+    mean_ref = float(np.mean(p.mean))
+    ratio = float(np.mean(w.mean)) / mean_ref if mean_ref else float("nan")
     width, height = prep.scene.sensors()[0].film().crop_size()
-    metrics = [
-        Metric("Z-test: smallest per-pixel p-value", zt.min_p, zt.alpha_pixel, ">=",
-               f"alpha {ALPHA} with Sidak's correction over {zt.count} pixel-channels "
-               f"(whitted {w.spp} spp, path {p.spp} spp, moment variances floored at 1e-4)"),
-        Metric("pixel-channels failing the Z-test", float(zt.failing), None, "info", "for reading"),
-        Metric("mean error (whitted - path) / path", bias, -tol, "in",
-               f"noise estimate: {NOISE_SE:g} standard errors of the mean difference (SE = {se:.2e})", upper=tol),
+    metrics, comparisons = path_comparison(w, p, "Whitted-transport path",
+                                           "path, every BSDF wrapped (Whitted's transport)", NOISE_SE, _rgb)
+    metrics += [
         Metric("mean |whitted - path| / path", mean_relative_error(w.mean, p.mean), None, "info",
                "per pixel, noise of both included"),
         Metric("image mean whitted / path", ratio, None, "info", "for reading"),
-    ]
-    comparisons = [
-        Comparison(f"whitted {w.spp} spp against Whitted-transport path {p.spp} spp", _rgb(w.mean), _rgb(p.mean),
-                   reference_label="path, every BSDF wrapped (Whitted's transport)"),
-        Comparison("z per pixel (max over channels)", zt.z.max(axis=2),
-                   np.full(zt.z.shape[:2], float(np.sqrt(2) * _erfcinv(zt.alpha_pixel))), scalar=True,
-                   test_label="z", reference_label="Sidak critical z"),
     ]
     notes = [f"scene {prep.source} at {width}x{height}; whitted max_depth {cfg.max_depth} -> path max_depth "
              f"{cfg.max_depth + 1}, rr_depth {10 * (cfg.max_depth + 1)}, hide_emitters {bool(cfg.hide_emitters)}"]

@@ -52,6 +52,11 @@ def _edit_xml(path: Path, options: LoadOptions) -> str:
     root = tree.getroot()
     if root.tag != "scene":
         raise SceneError(f"'{path}' is not a Mitsuba scene (root element <{root.tag}>, expected <scene>)")
+    for sensor in root.findall("sensor"):
+        if sensor.get("type") == "irradiancemeter":
+            # Mitsuba 3.9 loads it and then crashes the process in any integrator (its shape is null).
+            raise SceneError(f"'{path}': an irradiancemeter must be nested in the <shape> whose irradiance it "
+                             "measures, not placed at the top of the scene")
     integ = root.find("integrator")
     if integ is None or integ.get("type") != INTEGRATOR_NAME:
         if integ is not None:

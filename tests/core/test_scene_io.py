@@ -65,3 +65,14 @@ def test_the_resolver_is_restored_exactly_after_a_load(tmp_path):
         resolver.clear()
         for p in before[:-1]:
             resolver.append(p)
+
+
+def test_a_top_level_irradiancemeter_is_refused_by_name_instead_of_crashing(tmp_path):
+    """Mitsuba 3.9 loads an irradiancemeter outside any shape and then segfaults in every integrator
+    (direct included: exit 139 measured); the loader says what is wrong instead."""
+    scene = tmp_path / "meter.xml"
+    scene.write_text('<scene version="3.0.0"><sensor type="irradiancemeter"><film type="hdrfilm">'
+                     '<integer name="width" value="1"/><integer name="height" value="1"/></film></sensor>'
+                     '<shape type="sphere"/></scene>')
+    with pytest.raises(SceneError, match="irradiancemeter must be nested in the <shape>"):
+        load_scene(scene)

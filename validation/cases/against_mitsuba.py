@@ -100,6 +100,32 @@ def scene_mitsuba_bsdfs(width: int) -> dict:
     return s
 
 
+def path_comparison(w, p, what: str, reference_label: str, noise_se: float = 4.0, image=lambda x: x):
+    """The metrics and images of whitted's moments ``w`` against path's ``p`` (both :class:`~..render.Moments`):
+    the per-pixel Z-test with Sidak's correction, the mean error within ``noise_se`` standard errors,
+    the images (through ``image``) and the z map. Shared by the suite's cases and ``whitted validate SCENE``."""
+    zt = z_test(w.mean, w.var, w.spp, p.mean, p.var, p.spp, alpha=ALPHA)
+    bias = signed_mean_relative_error(w.mean, p.mean)
+    se = mean_error_noise(w.var, w.spp, p.var, p.spp, float(np.mean(p.mean)))
+    tol = noise_se * se
+    metrics = [
+        Metric("Z-test: smallest per-pixel p-value", zt.min_p, zt.alpha_pixel, ">=",
+               f"alpha {ALPHA} with Sidak's correction over {zt.count} pixel-channels "
+               f"(whitted {w.spp} spp, path {p.spp} spp, moment variances floored at 1e-4)"),
+        Metric("pixel-channels failing the Z-test", float(zt.failing), None, "info", "for reading"),
+        Metric("mean error (whitted - path) / path", bias, -tol, "in",
+               f"noise estimate: {noise_se:g} standard errors of the mean difference (SE = {se:.2e})", upper=tol),
+    ]
+    comparisons = [
+        Comparison(f"whitted {w.spp} spp against {what} {p.spp} spp", image(w.mean), image(p.mean),
+                   reference_label=reference_label),
+        Comparison("z per pixel (max over channels)", zt.z.max(axis=2),
+                   np.full(zt.z.shape[:2], float(np.sqrt(2) * _erfcinv(zt.alpha_pixel))), scalar=True,
+                   test_label="z", reference_label="Sidak critical z"),
+    ]
+    return metrics, comparisons
+
+
 def against_path(scene_fn, max_depth: int = 6):
     def run(q: Quality) -> Outcome:
         scene = scene_fn(q.res)
@@ -107,29 +133,17 @@ def against_path(scene_fn, max_depth: int = 6):
         w = R.render_moments(scene, {"type": "whitted", "max_depth": max_depth}, q.spp_test, seed=0)
         p = R.render_moments(whittedize(scene), path, q.spp_ref, seed=1)
         plain = R.render_moments(scene, path, q.spp_ref, seed=2)
-        zt = z_test(w.mean, w.var, w.spp, p.mean, p.var, p.spp, alpha=ALPHA)
-        bias = signed_mean_relative_error(w.mean, p.mean)
-        se = mean_error_noise(w.var, w.spp, p.var, p.spp, float(np.mean(p.mean)))
-        tol = 4.0 * se
+        metrics, comparisons = path_comparison(w, p, "Whitted-equivalent path", "path, diffuse lobes not sampled")
         return Outcome(
             metrics=[
-                Metric("Z-test: smallest per-pixel p-value", zt.min_p, zt.alpha_pixel, ">=",
-                       f"alpha {ALPHA} with Sidak's correction over {zt.count} pixel-channels "
-                       f"(whitted {w.spp} spp, path {p.spp} spp, moment variances floored at 1e-4)"),
-                Metric("pixel-channels failing the Z-test", float(zt.failing), None, "info", "for reading"),
-                Metric("mean error (whitted - path) / path", bias, -tol, "in",
-                       f"noise estimate: 4 standard errors of the mean difference (SE = {se:.2e})", upper=tol),
+                *metrics,
                 Metric("plain path: mean (whitted - path) / path", signed_mean_relative_error(w.mean, plain.mean),
                        None, "info", "Whitted's approximation: diffuse interreflection and caustics are left out"),
                 Metric("plain path: mean |whitted - path| / path", mean_relative_error(w.mean, plain.mean),
                        None, "info", "the same, per pixel"),
             ],
             comparisons=[
-                Comparison(f"whitted {w.spp} spp against Whitted-equivalent path {p.spp} spp", w.mean, p.mean,
-                           reference_label="path, diffuse lobes not sampled"),
-                Comparison("z per pixel (max over channels)", zt.z.max(axis=2),
-                           np.full(zt.z.shape[:2], float(np.sqrt(2) * _erfcinv(zt.alpha_pixel))), scalar=True,
-                           test_label="z", reference_label="Sidak critical z"),
+                *comparisons,
                 Comparison("whitted against plain path (Whitted's approximation)", w.mean, plain.mean,
                            reference_label="plain path"),
             ],
