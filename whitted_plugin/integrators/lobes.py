@@ -97,12 +97,10 @@ def build_tree(bsdf: mi.BSDF, notes: list) -> Node:
 
 @dataclass
 class Lobe:
-    """One delta lobe at a set of hits: weight, world direction, type (reflection/transmission) and
-    where it exists."""
+    """One delta lobe at a set of hits: weight, world direction and where it exists."""
 
     weight: mi.Color3f
     wo: mi.Vector3f
-    transmission: mi.Bool
     valid: mi.Bool
 
 
@@ -110,8 +108,7 @@ def _sample_component(bsdf, k: int, si, mode, types, active) -> Lobe:
     ctx = mi.BSDFContext(mode, types, k)
     bs, w = bsdf.sample(ctx, si, 0.5, mi.Point2f(0.5), active)
     valid = active & (bs.pdf > 0) & has_any(bs.sampled_type, types)
-    transmission = has_any(bs.sampled_type, TRANSMISSION)
-    return Lobe(mi.Color3f(w), si.to_world(bs.wo), transmission, valid)
+    return Lobe(mi.Color3f(w), si.to_world(bs.wo), valid)
 
 
 def _expand(node: Node, si, mode, types, active) -> list[Lobe]:
@@ -121,12 +118,12 @@ def _expand(node: Node, si, mode, types, active) -> list[Lobe]:
     if node.kind == "mask":
         opacity = node.weight.eval_1(si, active)
         lobes = _expand(node.nested[0], si, mode, types, active)
-        return [Lobe(lobe.weight * opacity, lobe.wo, lobe.transmission, lobe.valid) for lobe in lobes]
+        return [Lobe(lobe.weight * opacity, lobe.wo, lobe.valid) for lobe in lobes]
     if node.kind == "blend":
         w = dr.clip(node.weight.eval_1(si, active), 0.0, 1.0)
-        first = [Lobe(lobe.weight * (1.0 - w), lobe.wo, lobe.transmission, lobe.valid)
+        first = [Lobe(lobe.weight * (1.0 - w), lobe.wo, lobe.valid)
                  for lobe in _expand(node.nested[0], si, mode, types, active)]
-        return first + [Lobe(lobe.weight * w, lobe.wo, lobe.transmission, lobe.valid)
+        return first + [Lobe(lobe.weight * w, lobe.wo, lobe.valid)
                         for lobe in _expand(node.nested[1], si, mode, types, active)]
     return _expand(node.nested[0], si, mode, types, active)
 
@@ -137,14 +134,13 @@ class SceneLobes:
 
     ``components``: the component indices that are a delta lobe in some plain BSDF; ``expanded``:
     (BSDF, tree) for the BSDFs expanded here; ``null``: whether any surface has a null lobe;
-    ``slots``: delta children per hit; ``bsdfs`` holds every BSDF looked at (so that their
+    ``bsdfs`` holds every BSDF looked at (so that their
     identities key a cache safely); ``notes``: what is approximated, by name.
     """
 
     components: tuple
     expanded: list
     null: bool
-    slots: int
     bsdfs: list
     notes: list
     key: tuple = ()
@@ -163,10 +159,10 @@ class SceneLobes:
         for expansion in per_bsdf:
             for k, lobe in enumerate(expansion):
                 if k == len(out):
-                    out.append(Lobe(dr.zeros(mi.Color3f), dr.zeros(mi.Vector3f), mi.Bool(False), mi.Bool(False)))
+                    out.append(Lobe(dr.zeros(mi.Color3f), dr.zeros(mi.Vector3f), mi.Bool(False)))
                 o = out[k]
                 out[k] = Lobe(dr.select(lobe.valid, lobe.weight, o.weight), dr.select(lobe.valid, lobe.wo, o.wo),
-                              dr.select(lobe.valid, lobe.transmission, o.transmission), o.valid | lobe.valid)
+                              o.valid | lobe.valid)
         return out
 
 
@@ -198,14 +194,4 @@ def scene_lobes(scene: mi.Scene) -> SceneLobes:
         components |= set(range(_INSTANCE_COMPONENTS))
         notes.append("BSDFs inside instances are sampled per component; masks around delta lobes there "
                      "are not expanded")
-    slots = len(components)
-    for _, tree in expanded:
-        slots = max(slots, len(_expand_count(tree)))
-    return SceneLobes(tuple(sorted(components)), expanded, null, slots, bsdfs, list(dict.fromkeys(notes)))
-
-
-def _expand_count(node: Node) -> list:
-    """The lobes an expansion yields (by structure, no interaction needed)."""
-    if node.kind == "leaf":
-        return [k for k in range(node.bsdf.component_count()) if has_any(node.bsdf.flags(k), DELTA)]
-    return [x for child in node.nested for x in _expand_count(child)]
+    return SceneLobes(tuple(sorted(components)), expanded, null, bsdfs, list(dict.fromkeys(notes)))
