@@ -1,9 +1,10 @@
 """``whitted info SCENE [--json]``: what a USD scene is read as (cameras, lights, meshes, materials,
 instances, integrator settings) and every warning, without rendering it.
 
-Only the reader runs (:func:`whitted_plugin.usd.read`): no Mitsuba variant is set and nothing of
-Mitsuba or Dr.Jit is imported here, so what Mitsuba itself would refuse when the scene is built is
-not checked beyond what the reader checks statically (e.g. a BSDF parameter out of range).
+Only the reader runs (:func:`whitted_plugin.usd.read`): nothing of Mitsuba or Dr.Jit is used here,
+so it runs where no backend can (the package's import then sets no variant), and what Mitsuba
+itself would refuse when the scene is built is not checked beyond what the reader checks
+statically (e.g. a BSDF parameter out of range).
 """
 
 from __future__ import annotations
