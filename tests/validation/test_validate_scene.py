@@ -123,7 +123,7 @@ def test_usd_corpus():
     files = sorted(p for p in CORPUS.rglob("*") if p.suffix in (".usd", ".usda", ".usdc", ".usdz"))
     failed = {}
     for path in files:
-        run = scene_check.run(path, (16, 12), 2048)
+        run = scene_check.run(path, (32, 24), 4096)
         if run.status != "pass":
             failed[path.name] = run.reason.splitlines()[0] if run.reason else \
                 [(m.name, m.value) for m in run.outcome.metrics if not m.passed]
