@@ -187,12 +187,48 @@ def _reference_scene(prep: Prepared):
                 s.set_bsdf(b)
 
         return prep.scene, restore
-    if prep.source.suffix.lower() not in (".usd", ".usda", ".usdc", ".usdz"):
-        raise NotImplementedError("scene mode wraps the BSDFs inside instances only for USD scenes")
+    if prep.source.suffix.lower() == ".xml":
+        from whitted_plugin.scene_io import LoadOptions, load_scene
+
+        scene = load_scene(prep.source, LoadOptions(resolution=prep.resolution), xml_edit=wrap_xml_bsdfs)
+        return scene, lambda: None
     from whitted_plugin import usd
 
     d = usd.scene_dict(prep.source, resolution=prep.resolution)
     return mi.load_dict(_wrap_dict(d), parallel=False), lambda: None
+
+
+def wrap_xml_bsdfs(root) -> None:
+    """Put the wrapper around every BSDF of a Mitsuba XML ``<scene>`` (an ElementTree element), shape
+    groups included: named BSDF definitions at the top (so every ``<ref>`` to one gets the wrapped
+    one), each shape's own ``<bsdf>``, and a wrapped diffuse for shapes with none."""
+    import xml.etree.ElementTree as ET
+
+    name = reference.register()
+
+    def wrapped(bsdf):
+        outer = ET.Element("bsdf", type=name)
+        for key in ("id", "name"):
+            if key in bsdf.attrib:
+                outer.set(key, bsdf.attrib.pop(key))
+        bsdf.set("name", "nested")
+        outer.append(bsdf)
+        return outer
+
+    for i, child in enumerate(list(root)):
+        if child.tag == "bsdf":
+            root.remove(child)
+            root.insert(i, wrapped(child))
+    for shape in root.iter("shape"):
+        if shape.get("type") in ("shapegroup", "instance"):
+            continue
+        kids = list(shape)
+        bsdfs = [k for k in kids if k.tag == "bsdf"]
+        for b in bsdfs:
+            shape.remove(b)
+            shape.insert(kids.index(b), wrapped(b))
+        if not bsdfs and not any(k.tag == "ref" for k in kids):
+            shape.append(wrapped(ET.Element("bsdf", type="diffuse")))
 
 
 def _wrap_dict(d: dict) -> dict:

@@ -44,7 +44,7 @@ def _xml_value(name: str, value) -> ET.Element:
     return ET.Element("string", name=name, value=str(value))
 
 
-def _edit_xml(path: Path, options: LoadOptions) -> str:
+def _edit_xml(path: Path, options: LoadOptions, xml_edit=None) -> str:
     try:
         tree = ET.parse(path)
     except ET.ParseError as e:
@@ -78,11 +78,16 @@ def _edit_xml(path: Path, options: LoadOptions) -> str:
             film.append(_xml_value(name, int(value)))
     if options.camera is not None:
         raise SceneError("--camera applies to USD scenes; a Mitsuba XML scene renders its first sensor")
+    if xml_edit is not None:
+        xml_edit(root)
     return ET.tostring(root, encoding="unicode")
 
 
-def load_scene(path: str | Path, options: LoadOptions | None = None) -> mi.Scene:
-    """Load a Mitsuba XML or USD scene with the overrides of ``options`` applied."""
+def load_scene(path: str | Path, options: LoadOptions | None = None, xml_edit=None) -> mi.Scene:
+    """Load a Mitsuba XML or USD scene with the overrides of ``options`` applied.
+
+    ``xml_edit(root)``, for XML scenes, may change the parsed ``<scene>`` element further before
+    Mitsuba reads it (the file itself is never written)."""
     path = Path(path)
     options = options or LoadOptions()
     if not path.exists():
@@ -95,7 +100,7 @@ def load_scene(path: str | Path, options: LoadOptions | None = None) -> mi.Scene
     if suffix not in XML_SUFFIXES:
         raise SceneError(f"cannot read scene '{path}': unknown scene type '{suffix}' "
                          f"(use {', '.join(XML_SUFFIXES + USD_SUFFIXES)})")
-    text = _edit_xml(path, options)
+    text = _edit_xml(path, options, xml_edit)
     with scene_folder_on_resolver(path.resolve().parent):
         try:
             return mi.load_string(text)

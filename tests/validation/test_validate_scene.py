@@ -129,3 +129,28 @@ def test_usd_corpus():
                 [(m.name, m.value) for m in run.outcome.metrics if not m.passed]
     print(f"{len(files) - len(failed)} of {len(files)} corpus files pass; failing: {sorted(failed)}")
     assert set(failed) <= set(KNOWN_CORPUS), {k: v for k, v in failed.items() if k not in KNOWN_CORPUS}
+
+
+def test_an_xml_scene_with_instances_is_checked(tmp_path):
+    """The XML is rewritten in memory with the wrapper around every BSDF, shape groups included (the
+    loaded scene's instances hide their shapes)."""
+    scene = tmp_path / "instances.xml"
+    scene.write_text(
+        '<scene version="3.0.0"><integrator type="whitted"/>'
+        '<sensor type="perspective"><float name="fov" value="40"/><transform name="to_world">'
+        '<lookat origin="0, 2, -5" target="0, 0.6, 0" up="0, 1, 0"/></transform><sampler type="independent"/>'
+        '<film type="hdrfilm"><integer name="width" value="16"/><integer name="height" value="12"/>'
+        '<rfilter type="box"/></film></sensor>'
+        '<bsdf type="diffuse" id="floor"><rgb name="reflectance" value="0.6, 0.6, 0.55"/></bsdf>'
+        '<shape type="rectangle"><transform name="to_world"><scale value="6"/><rotate x="1" angle="-90"/>'
+        '</transform><ref id="floor"/></shape>'
+        '<shape type="shapegroup" id="g"><shape type="sphere"><float name="radius" value="0.5"/>'
+        '<bsdf type="conductor"/></shape><shape type="cube"><transform name="to_world"><scale value="0.3"/>'
+        '<translate x="1" y="0.3"/></transform></shape></shape>'
+        '<shape type="instance"><ref id="g"/><transform name="to_world"><translate y="0.6"/></transform></shape>'
+        '<shape type="instance"><ref id="g"/><transform name="to_world"><translate x="-1.5" y="0.6"/></transform>'
+        '</shape><emitter type="point"><point name="position" x="1.5" y="4" z="-2"/>'
+        '<rgb name="intensity" value="20"/></emitter>'
+        '<emitter type="constant"><rgb name="radiance" value="0.3, 0.35, 0.45"/></emitter></scene>')
+    run = scene_check.run(scene, (16, 12), 2048)
+    assert run.status == "pass", [(m.name, m.value) for m in run.outcome.metrics if not m.passed]
