@@ -9,29 +9,17 @@ Blender) is only reported, and the engine refuses to render with that message. D
 libLLVM once per session: after installing one, restart Blender.
 """
 
-import importlib.util
 import os
-import sys
+
+from . import package_files
 
 _report = None
-_module = None
 
 RESTART = "Dr.Jit looks for libLLVM once per session: restart Blender after installing it."
 
 
 def _backend_module():
-    global _module
-    if _module is None:
-        spec = importlib.util.find_spec("whitted_plugin")
-        if spec is None or not spec.submodule_search_locations:
-            raise ImportError("the whitted_plugin package is not installed (reinstall the add-on)")
-        path = os.path.join(next(iter(spec.submodule_search_locations)), "backend.py")
-        file_spec = importlib.util.spec_from_file_location("_whitted_render_backend", path)
-        module = importlib.util.module_from_spec(file_spec)
-        sys.modules[file_spec.name] = module
-        file_spec.loader.exec_module(module)
-        _module = module
-    return _module
+    return package_files.load("backend.py", "_whitted_render_backend")
 
 
 def report(refresh: bool = False):

@@ -8,11 +8,10 @@ its own, as :mod:`.backend` loads ``backend.py`` (the same file as the package's
 settings; the integrator and the USD reader use the package's copy).
 """
 
-import importlib.util
-import os
 import sys
 
-_NAME = "_whitted_render_settings"
+from . import package_files
+
 _module = None
 
 
@@ -22,24 +21,9 @@ def settings():
     own; the same module from then on (so that ``SettingError`` is one class)."""
     global _module
     if _module is None:
-        _module = sys.modules.get("whitted_plugin.settings") or _load()
+        _module = sys.modules.get("whitted_plugin.settings") or package_files.load("settings.py",
+                                                                                    "_whitted_render_settings")
     return _module
-
-
-def _load():
-    spec = importlib.util.find_spec("whitted_plugin")
-    if spec is None or not spec.submodule_search_locations:
-        raise ImportError("the whitted_plugin package is not installed (reinstall the add-on)")
-    path = os.path.join(next(iter(spec.submodule_search_locations)), "settings.py")
-    file_spec = importlib.util.spec_from_file_location(_NAME, path)
-    module = importlib.util.module_from_spec(file_spec)
-    sys.modules[_NAME] = module  # dataclasses look their module up while the file runs
-    try:
-        file_spec.loader.exec_module(module)
-    except BaseException:
-        del sys.modules[_NAME]
-        raise
-    return module
 
 
 def default(name: str):

@@ -21,7 +21,7 @@ import mitsuba as mi
 
 from ..errors import RenderCancelled
 from .base import Pattern, budget_lanes
-from .random import hash_2d
+from .random import lens_position
 
 # trace(positions, ids) -> (radiance, rays cast) for continuous film positions
 TraceFn = Callable[..., tuple]
@@ -191,9 +191,6 @@ class AdaptivePattern(Pattern):
     def samples_per_pixel(self, spp: int) -> int:
         return 2  # a pixel's centre and its share of the corner lattice, before any refinement
 
-    def lens_sample(self, ids: mi.UInt32, seed) -> mi.Point2f:
-        return hash_2d(ids, seed, dr.opaque(mi.UInt32, 0xFFFE), mi.UInt32(0))
-
     def render(self, job, spp: int) -> None:
         film = job.film
         w, h = film.size
@@ -214,7 +211,7 @@ class AdaptivePattern(Pattern):
                 sel = dr.arange(mi.UInt32, min(chunk, n - start)) + start
                 ids_c = dr.gather(mi.UInt32, ids, sel)
                 L_c, result = job.trace(dr.gather(mi.Point2f, pos, sel), ids_c,
-                                        self.lens_sample(ids_c, seed) if lens else None, None)
+                                        lens_position(ids_c, seed) if lens else None, None)
                 dr.scatter(L, L_c, sel)
                 dr.scatter(rays_out, result.rays, sel)
                 if level0:

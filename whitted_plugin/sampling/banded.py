@@ -17,10 +17,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .base import Band, Pattern, plan_bands
-from .random import hash_2d
-
-_JITTER_KEY = 0xFFFF  # the "depth" key of a jittered position's random numbers (no tree depth is this high)
-_LENS_KEY = 0xFFFE  # and of a lens position's
+from .random import jitter_position, lens_position
 
 
 @dataclass
@@ -46,7 +43,7 @@ class BandedPattern(Pattern):
 
     def lens_sample(self, index: mi.UInt32, sampler: mi.Sampler | None, seed) -> mi.Point2f:
         """The aperture position of each sample (for sensors with a lens)."""
-        return hash_2d(index, seed, dr.opaque(mi.UInt32, _LENS_KEY), mi.UInt32(0))
+        return lens_position(index, seed)
 
     def band_samples(self, film: mi.Film, band: Band, spp: int, sampler: mi.Sampler | None, seed) -> Samples:
         """The ``spp`` samples of every pixel in ``band`` (``spp`` here: camera samples per pixel)."""
@@ -179,7 +176,7 @@ class JitterPattern(GridPattern):
         return self.n * self.n * spp
 
     def offsets(self, k, index, sampler, seed) -> mi.Point2f:
-        u = hash_2d(index, seed, dr.opaque(mi.UInt32, _JITTER_KEY), mi.UInt32(0))
+        u = jitter_position(index, seed)
         return (self.cell(k) + u) / mi.Float(dr.opaque(mi.UInt32, self.n))
 
     def describe(self, spp: int) -> str:
