@@ -12,7 +12,9 @@ per-pixel Z-test and mean error). A plugin is
 * **exact** when whitted matches within noise,
 * **documented approximation** when it does not but the integrator names what it approximates,
 * **differs** when it does not and nothing says why (a bug to fix),
-* **refused** when the scene cannot be loaded or rendered (the message).
+* **refused** when the scene cannot be loaded or rendered (the message),
+* **untested** when there is no data to load it with (:data:`UNTESTED` says why) or Mitsuba's path,
+  the reference, fails on it.
 
 The table goes between :data:`BEGIN` and :data:`END` in README.md (or to ``--output``).
 """
@@ -52,7 +54,7 @@ BSDFS = {
     "principledthin": '<bsdf type="principledthin"><rgb name="base_color" value="0.2, 0.4, 0.8"/></bsdf>',
     "hair": '<bsdf type="hair"/>',
     "null": '<bsdf type="null"/>',
-    "measured": '<bsdf type="measured"><string name="filename" value="missing.bsdf"/></bsdf>',
+    "measured": '<bsdf type="measured"><string name="filename" value="rgl.bsdf"/></bsdf>',
     "twosided": f'<bsdf type="twosided">{MIRROR}</bsdf>',
     "mask": f'<bsdf type="mask"><float name="opacity" value="0.5"/>{MIRROR}</bsdf>',
     "mask (opacity 1)": f'<bsdf type="mask"><float name="opacity" value="1"/>{MIRROR}</bsdf>',
@@ -69,6 +71,10 @@ BSDFS = {
     "whitted_bsdf": '<bsdf type="whitted_bsdf"><rgb name="diffuse_reflectance" value="0.2, 0.3, 0.5"/>'
                     '<float name="reflectivity" value="0.5"/></bsdf>',
 }
+
+# Plugins that cannot be exercised without data this repository cannot ship.
+UNTESTED = {"measured": "needs a measured BRDF from the RGL database (not redistributable here); Mitsuba loads "
+                        "nothing without one"}
 
 LAMP = '<emitter type="point"><point name="position" x="1.5" y="4" z="-2"/><rgb name="intensity" value="20"/></emitter>'
 SKY = '<emitter type="constant"><rgb name="radiance" value="0.3, 0.35, 0.45"/></emitter>'
@@ -94,6 +100,7 @@ EMITTERS = {
 
 BALL = '<shape type="sphere"><point name="center" x="0" y="0.9" z="0"/><float name="radius" value="0.9"/>{bsdf}</shape>'
 BALL_TO = '<transform name="to_world"><scale value="0.8"/><translate x="0" y="0.9" z="0"/></transform>'
+SDF_TO = '<transform name="to_world"><translate x="-0.5" y="0" z="-0.5"/><scale value="1.6"/></transform>'
 SHAPES = {
     "sphere": BALL.format(bsdf=MIRROR),
     "rectangle": f'<shape type="rectangle">{BALL_TO}{MIRROR}</shape>',
@@ -102,16 +109,17 @@ SHAPES = {
     "cylinder": f'<shape type="cylinder">{BALL_TO}{MIRROR}</shape>',
     "obj": f'<shape type="obj"><string name="filename" value="tri.obj"/>{BALL_TO}{MIRROR}</shape>',
     "ply": f'<shape type="ply"><string name="filename" value="tri.ply"/>{BALL_TO}{MIRROR}</shape>',
-    "serialized": f'<shape type="serialized"><string name="filename" value="missing.serialized"/>{MIRROR}</shape>',
-    "shapegroup+instance": f'<shape type="shapegroup" id="g">{BALL.format(bsdf=MIRROR)}</shape>'
+    "serialized": f'<shape type="serialized"><string name="filename" value="quad.serialized"/>{BALL_TO}{MIRROR}'
+                  '</shape>',
+    "shapegroup+instance": f'<shape type="shapegroup" id="g">{BALL.format(bsdf=BSDFS["mask"])}</shape>'
                             '<shape type="instance"><ref id="g"/></shape>',
     "merge": f'<shape type="merge"><shape type="obj"><string name="filename" value="tri.obj"/>{BALL_TO}{MIRROR}'
              f'</shape><shape type="ply"><string name="filename" value="tri.ply"/>{MIRROR}</shape></shape>',
     "linearcurve": f'<shape type="linearcurve"><string name="filename" value="curve.txt"/>{DIFFUSE}</shape>',
     "bsplinecurve": f'<shape type="bsplinecurve"><string name="filename" value="curve.txt"/>{DIFFUSE}</shape>',
-    "sdfgrid": f'<shape type="sdfgrid"><string name="filename" value="missing.vol"/>{MIRROR}</shape>',
-    "ellipsoids": f'<shape type="ellipsoids"><string name="filename" value="missing.ply"/>{MIRROR}</shape>',
-    "ellipsoidsmesh": f'<shape type="ellipsoidsmesh"><string name="filename" value="missing.ply"/>{MIRROR}</shape>',
+    "sdfgrid": f'<shape type="sdfgrid"><string name="filename" value="ball.vol"/>{SDF_TO}{MIRROR}</shape>',
+    "ellipsoids": f'<shape type="ellipsoids"><string name="filename" value="ellipsoids.ply"/>{MIRROR}</shape>',
+    "ellipsoidsmesh": f'<shape type="ellipsoidsmesh"><string name="filename" value="ellipsoids.ply"/>{MIRROR}</shape>',
 }
 
 LOOK = '<transform name="to_world"><lookat origin="0, 2, -5" target="0, 0.6, 0" up="0, 1, 0"/></transform>'
@@ -180,9 +188,39 @@ def _assets(folder: Path) -> None:
     n[..., 2] = 1.0
     n[::2, :, 0] = 0.3
     mi.Bitmap(n / np.linalg.norm(n, axis=2, keepdims=True)).write(str(folder / "normals.exr"))
+    (folder / "quad.serialized").write_bytes(_serialized_quad())
+    g = np.linspace(0.0, 1.0, 16, dtype=np.float32)
+    x, y, z = np.meshgrid(g, g, g, indexing="ij")
+    ball = np.sqrt((x - 0.5) ** 2 + (y - 0.5) ** 2 + (z - 0.5) ** 2) - 0.4  # signed distance to a ball
+    mi.VolumeGrid(ball[..., None].astype(np.float32)).write(str(folder / "ball.vol"))
+    # Mitsuba's ellipsoid PLY layout: centre, normal, log-scales, quaternion (r, i, j, k)
+    fields = ["x", "y", "z", "nx", "ny", "nz", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"]
+    rows = [[0.0, 0.9, 0.0, 0, 0, 1, *np.log([0.3, 0.2, 0.2]), 1, 0, 0, 0],
+            [-0.8, 0.4, -0.6, 0, 0, 1, *np.log([0.15, 0.15, 0.15]), 1, 0, 0, 0]]
+    (folder / "ellipsoids.ply").write_text(
+        f"ply\nformat ascii 1.0\nelement vertex {len(rows)}\n" + "".join(f"property float {f}\n" for f in fields)
+        + "end_header\n" + "".join(" ".join(f"{v:.6g}" for v in r) + "\n" for r in rows))
+
+
+def _serialized_quad() -> bytes:
+    """A two-triangle quad in Mitsuba's .serialized format, version 4 (the layout documented in
+    Mitsuba's serialized.cpp: a magic and version header, then a zlib stream of flags, name, counts,
+    float32 positions and uint32 indices, then the end-of-file offset table)."""
+    import struct
+    import zlib
+
+    import numpy as np
+
+    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
+    faces = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+    body = (struct.pack("<I", 0x1000) + b"quad\0" + struct.pack("<QQ", len(positions), len(faces))
+            + positions.tobytes() + faces.tobytes())
+    return struct.pack("<hh", 0x041C, 4) + zlib.compress(body) + struct.pack("<QI", 0, 1)
 
 
 def classify(run) -> tuple[str, str]:
+    if run.outcome is None and run.reason and "no reference: " in run.reason:
+        return "untested", run.reason[run.reason.index("no reference: ") + 14:].splitlines()[0]
     if run.outcome is None:
         lines = run.reason.strip().splitlines() if run.reason else ["refused"]
         # the first exception of a chained traceback is the cause (the last line may only say "see above")
@@ -235,7 +273,8 @@ def check_all(chosen: list[tuple[str, str]], spp: int) -> list[tuple[str, str, s
     import json
     import subprocess
 
-    rows = []
+    rows = [(kind, name, "untested", UNTESTED[name]) for kind, name in chosen if name in UNTESTED]
+    chosen = [p for p in chosen if p[1] not in UNTESTED]
     with tempfile.TemporaryDirectory(prefix="whitted-plugins-") as tmp:
         folder = Path(tmp)
         import whitted_plugin
@@ -260,7 +299,8 @@ def check_all(chosen: list[tuple[str, str]], spp: int) -> list[tuple[str, str, s
                 why = f"the process crashed (exit status {rc}) while rendering it"
                 rows.append((kind, name, "refused", why))
                 print(f"{kind:8s} {name:22s} {'refused':25s}        {why}", flush=True)
-    return rows
+    order = {p: i for i, p in enumerate(plugins())}
+    return sorted(rows, key=lambda r: order[r[:2]])
 
 
 def main(argv=None) -> int:

@@ -255,6 +255,10 @@ def _rgb(xyz: np.ndarray) -> np.ndarray:
     return np.einsum("ij,hwj->hwi", _XYZ_TO_RGB, xyz).astype(np.float32)
 
 
+class NoReference(RuntimeError):
+    """Whitted rendered the scene but Mitsuba's path, the reference, fails on it."""
+
+
 def check(path: str | Path, resolution: tuple[int, int] | None = None, spp: int = 256, spp_test: int | None = None,
           integrator: dict | None = None, seed: int = 0) -> Outcome:
     """The comparison of one scene file (see the module); ``spp`` is path's, ``spp_test`` whitted's
@@ -267,6 +271,12 @@ def check(path: str | Path, resolution: tuple[int, int] | None = None, spp: int 
     ref_scene, restore = _reference_scene(prep)
     try:
         p = R.scene_moments(ref_scene, _path_integrator(cfg), spp, seed=seed + 1)
+    except Exception as exc:
+        root = exc
+        while root.__cause__ is not None:  # Dr.Jit's custom-op errors say "see above": the cause is the message
+            root = root.__cause__
+        raise NoReference(f"no reference: Mitsuba's path cannot render this scene ({type(root).__name__}: "
+                          f"{str(root).strip().splitlines()[0]}); whitted rendered it") from exc
     finally:
         restore()
     mean_ref = float(np.mean(p.mean))

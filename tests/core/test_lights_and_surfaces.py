@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 import pytest
@@ -219,9 +220,12 @@ def _envmap(tmp_path) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("emitter", ["disk", "sphere", "cube", "envmap"])
+@pytest.mark.parametrize("emitter", ["disk", "sphere", "cube", "envmap", "timed_sunsky"])
 def test_area_and_environment_lights_match_bsdf_sampling_in_the_mean(emitter, tmp_path):
     """Whitted samples the lights; the reference samples the plane's BSDF and finds the lights by chance.
+
+    ``timed_sunsky`` (its sky only) cannot be rendered by Mitsuba's own integrators with symbolic calls
+    (eager evaluation inside them): the reference runs with them evaluated.
 
     (Mitsuba's emitter-sampling estimate on the cube light comes out about 6 % darker than both its own
     BSDF-sampling estimate and ours; the BSDF-sampling one shares no code with ours.)
@@ -235,11 +239,15 @@ def test_area_and_environment_lights_match_bsdf_sampling_in_the_mean(emitter, tm
         "cube": {"type": "cube", "to_world": T().translate([-0.3, 1.4, 0.2]) @ T().scale(0.15),
                  "emitter": {"type": "area", "radiance": 6.0}},
         "envmap": {"type": "envmap", "filename": _envmap(tmp_path)} if emitter == "envmap" else None,
+        "timed_sunsky": {"type": "timed_sunsky", "sun_scale": 0.0},
     }
     light = {"light": lights[emitter]}
     plane = {"type": "diffuse", "reflectance": 0.7}
-    ours = render_rgb(ortho_plane_scene({"type": "whitted", "area_samples": 64}, plane, light, res=16), 1)
+    samples = 1024 if emitter == "timed_sunsky" else 64  # a dim sky: more strata for 1.5 %
+    ours = render_rgb(ortho_plane_scene({"type": "whitted", "area_samples": samples}, plane, light, res=16), 1)
     bsdf_sampling = {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1}
-    ref = render_rgb(ortho_plane_scene(bsdf_sampling, plane, light, res=16), 2048)
+    symbolic = emitter != "timed_sunsky"
+    with dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, symbolic), dr.scoped_set_flag(dr.JitFlag.SymbolicLoops, symbolic):
+        ref = render_rgb(ortho_plane_scene(bsdf_sampling, plane, light, res=16), 2048 if symbolic else 1024)
     assert ref.mean() > 1e-3
     assert abs(ours.mean() - ref.mean()) / ref.mean() < 1.5e-2

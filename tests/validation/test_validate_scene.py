@@ -100,14 +100,20 @@ def test_every_library_scene_passes(name):
     assert run.status == "pass", bad
 
 
-def test_plugin_table_script_on_two_plugins(tmp_path):
+def test_the_readme_plugin_table_is_what_every_plugin_renders(tmp_path):
+    """Every row of the README's plugin table, re-run: each Mitsuba plugin's tiny XML scene checked
+    by ``whitted validate`` against path with Whitted's transport (about 20 s warm), and no plugin
+    that renders differently without a note saying why."""
+    readme = (ROOT / "README.md").read_text()
     out = tmp_path / "table.md"
-    proc = subprocess.run([sys.executable, "scripts/plugin_table.py", "--only", "conductor,mask", "--output", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "scripts/plugin_table.py", "--output", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    text = out.read_text()
-    assert "| bsdf | `conductor` | exact" in text, text
-    assert "| bsdf | `mask` |" in text, text
+    rows = out.read_text().strip().splitlines()
+    assert not [r for r in rows if "| differs |" in r]
+    assert rows[0] in readme and rows[-1] in readme
+    documented = readme[readme.index(rows[0]):readme.index(rows[-1])].strip().splitlines()
+    assert documented == rows[:-1], "README.md's plugin table is stale: run scripts/plugin_table.py"
 
 
 # The third-party corpus (109 files) takes about 3.5 minutes at 16x12: opt in with WHITTED_CORPUS=1.
@@ -133,7 +139,8 @@ def test_usd_corpus():
 
 def test_an_xml_scene_with_instances_is_checked(tmp_path):
     """The XML is rewritten in memory with the wrapper around every BSDF, shape groups included (the
-    loaded scene's instances hide their shapes)."""
+    loaded scene's instances hide their shapes); a mask around a mirror inside the group is expanded
+    into its lobes like one outside."""
     scene = tmp_path / "instances.xml"
     scene.write_text(
         '<scene version="3.0.0"><integrator type="whitted"/>'
@@ -145,7 +152,8 @@ def test_an_xml_scene_with_instances_is_checked(tmp_path):
         '<shape type="rectangle"><transform name="to_world"><scale value="6"/><rotate x="1" angle="-90"/>'
         '</transform><ref id="floor"/></shape>'
         '<shape type="shapegroup" id="g"><shape type="sphere"><float name="radius" value="0.5"/>'
-        '<bsdf type="conductor"/></shape><shape type="cube"><transform name="to_world"><scale value="0.3"/>'
+        '<bsdf type="mask"><float name="opacity" value="0.5"/><bsdf type="conductor"/></bsdf></shape>'
+        '<shape type="cube"><transform name="to_world"><scale value="0.3"/>'
         '<translate x="1" y="0.3"/></transform></shape></shape>'
         '<shape type="instance"><ref id="g"/><transform name="to_world"><translate y="0.6"/></transform></shape>'
         '<shape type="instance"><ref id="g"/><transform name="to_world"><translate x="-1.5" y="0.6"/></transform>'
@@ -154,3 +162,4 @@ def test_an_xml_scene_with_instances_is_checked(tmp_path):
         '<emitter type="constant"><rgb name="radiance" value="0.3, 0.35, 0.45"/></emitter></scene>')
     run = scene_check.run(scene, (16, 12), 2048)
     assert run.status == "pass", [(m.name, m.value) for m in run.outcome.metrics if not m.passed]
+    assert not run.outcome.inventory.approximations

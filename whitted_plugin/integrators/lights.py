@@ -20,6 +20,9 @@ from .lobes import TRANSMISSION, SceneLobes
 # Up to this many lights, each light's code is inlined with direct calls; more go through one loop
 # over the table with virtual calls, so that the kernel does not grow with the number of lights.
 INLINE_LIGHTS = 8
+# Emitters whose sampling evaluates arrays eagerly (Mitsuba's timed_sunsky averages its sky over the
+# time window with jit_var_schedule), which a symbolic loop forbids: their strata run as an evaluated loop.
+EAGER_EMITTERS = {"TimedSunskyEmitter"}
 
 
 @dataclass
@@ -117,7 +120,8 @@ class Lighting:
                 j, L, rays = dr.while_loop(
                     (j, L, rays), lambda j, L, rays, n=side * side: j < n,
                     lambda j, L, rays, e=emitter, f=first, s=side: (j + 1, *light(e, j + f, j, mi.UInt32(s), L, rays)),
-                    labels=("j", "L", "rays"), label="whitted_area_light")
+                    labels=("j", "L", "rays"), label="whitted_area_light",
+                    mode="evaluated" if emitter.class_name() in EAGER_EMITTERS else None)
             return L, rays
 
         emitters = scene.emitters_dr()
@@ -128,8 +132,10 @@ class Lighting:
             side = dr.maximum(dr.gather(mi.UInt32, table.side, k, active), 1)  # masked lanes read 0
             return k + 1, *light(emitter, k, j, side, L, rays)
 
+        eager = any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups)
         _, L, rays = dr.while_loop((mi.UInt32(0), L, rays), lambda k, L, rays: k < table.count, body,
-                                   labels=("k", "L", "rays"), label="whitted_lights")
+                                   labels=("k", "L", "rays"), label="whitted_lights",
+                                   mode="evaluated" if eager else None)
         return L, rays
 
     def visibility(self, scene, lobes, si, ds, active):

@@ -166,23 +166,33 @@ class SceneLobes:
         return out
 
 
-_INSTANCE_COMPONENTS = 4  # components assumed for BSDFs hidden inside instances
+def _instanced_shapes(scene: mi.Scene) -> list:
+    """The shapes inside the scene's shape groups, which ``scene.shapes()`` hides behind their
+    instances: found as the owners of the scene's traversable parameters (every shape has a
+    ``to_world`` or vertex positions)."""
+    params = mi.traverse(scene)
+    found = {}
+    for _value, _type, node, _flags in params.properties.values():
+        if isinstance(node, mi.Shape) and node.class_name() not in ("Instance", "ShapeGroup"):
+            found.setdefault(id(node), node)
+    return list(found.values())
 
 
 def scene_lobes(scene: mi.Scene) -> SceneLobes:
     """Which delta components and composites the scene's surfaces have (see :class:`SceneLobes`)."""
     bsdfs, seen = [], set()
-    instanced = False
-    for shape in scene.shapes():
+    shapes = list(scene.shapes())
+    if any(shape.class_name() == "Instance" for shape in shapes):
+        shapes += _instanced_shapes(scene)
+    for shape in shapes:
         if shape.class_name() == "Instance":
-            instanced = True
             continue
         bsdf = shape.bsdf()
         if bsdf is not None and id(bsdf) not in seen:
             seen.add(id(bsdf))
             bsdfs.append(bsdf)
     components, expanded, notes = set(), [], []
-    null = instanced
+    null = False
     for bsdf in bsdfs:
         null |= mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
         if _contains_mask(bsdf):
@@ -190,8 +200,4 @@ def scene_lobes(scene: mi.Scene) -> SceneLobes:
             expanded.append((bsdf, tree))
             continue
         components |= {k for k in range(bsdf.component_count()) if has_any(bsdf.flags(k), DELTA)}
-    if instanced:
-        components |= set(range(_INSTANCE_COMPONENTS))
-        notes.append("BSDFs inside instances are sampled per component; masks around delta lobes there "
-                     "are not expanded")
     return SceneLobes(tuple(sorted(components)), expanded, null, bsdfs, list(dict.fromkeys(notes)))
