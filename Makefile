@@ -12,7 +12,7 @@ render: setup
 
 test: setup
 	.venv/bin/ruff check .
-	.venv/bin/python -m pytest -q
+	.venv/bin/python -m pytest -q -n auto --dist loadgroup
 
 lint: setup
 	.venv/bin/ruff check .

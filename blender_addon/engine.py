@@ -8,7 +8,6 @@ where touching ``bpy.context`` or calling operators crashes Blender (BlendLuxCor
 
 import os
 import shutil
-import tempfile
 import time
 import traceback
 
@@ -31,10 +30,9 @@ class WhittedEngineBase:
 
     def update_render_passes(self, scene=None, renderlayer=None):
         self.register_pass(scene, renderlayer, "Combined", 4, "RGBA", "COLOR")
-        if renderlayer.use_pass_z:
-            self.register_pass(scene, renderlayer, "Depth", 1, "Z", "VALUE")
-        if renderlayer.use_pass_normal:
-            self.register_pass(scene, renderlayer, "Normal", 3, "XYZ", "VECTOR")
+        for p in pipeline.PASSES:
+            if getattr(renderlayer, p.switch, False):
+                self.register_pass(scene, renderlayer, p.name, len(p.chan_id), p.chan_id, p.kind)
 
     def render(self, depsgraph):
         LAST_RENDER.clear()
@@ -63,22 +61,32 @@ class WhittedEngineBase:
         camera = self.camera_override or scene.camera
         if camera is None:
             raise RuntimeError("the scene has no camera: add one and make it the scene camera")
-        folder = tempfile.mkdtemp(prefix="whitted-")
+        notes = unproduced_passes(depsgraph.view_layer)
+        warnings: list[str] = []
+        self.progress_fraction = 0.0  # what escape_pressed may read, from the export on
+        folder = export.temporary_folder()
         try:
-            path = os.path.join(folder, "scene.usda")
+            path = os.path.join(folder, export.STAGE_FILE)
             self.update_stats("", "Writing USD")
             start = time.perf_counter()
             summary = export.write_stage(depsgraph, path, resolution=size, camera_object=camera,
                                          is_preview=self.is_preview,
-                                         integrator=export.usd_settings(settings, self.is_preview))
+                                         integrator=export.usd_settings(settings, self.is_preview),
+                                         should_stop=self.escape_pressed)
             LAST_RENDER["export_seconds"] = time.perf_counter() - start
             warnings = LAST_RENDER["warnings"] = list(summary.warnings)
             stats = f"{summary.meshes} meshes, {summary.instances} instances, {summary.lights} lights"
             self.update_stats(stats, "Loading scene")
-            opts = render_options(scene, settings, size, crop, summary, camera, self.is_preview)
-            scene_mi, spp = pipeline.load(path, opts, backend.variant(settings.backend), warnings)
-            if warnings and not self.is_preview:
-                self.report({"WARNING"}, f"Whitted: {len(warnings)} warning(s); the first: {warnings[0]}")
+            opts = render_options(scene, settings, size, crop, summary, camera, self.is_preview,
+                                  depsgraph.view_layer)
+            shape_objects: dict | None = {} if "Object Index" in opts.passes else None
+            with pipeline.captured_notes(notes, path):
+                scene_mi, spp = pipeline.load(path, opts, backend.variant(settings.backend), warnings,
+                                              shape_objects)
+            if shape_objects is not None:
+                opts.object_index = object_indices(depsgraph, shape_objects)
+            sensor = LAST_RENDER["sensor"] = sensor_facts(scene_mi.sensors()[0])
+            notes += unrendered_settings(scene, camera, sensor)
             LAST_RENDER["load_seconds"] = time.perf_counter() - start
 
             def progress(fraction, text):
@@ -87,15 +95,51 @@ class WhittedEngineBase:
                 self.update_stats(stats, text)
 
             self.progress_fraction = 0.0
-            frame = pipeline.render(scene_mi, spp, opts, progress, self.escape_pressed)
+            with pipeline.captured_notes(notes, path):
+                frame = pipeline.render(scene_mi, spp, opts, progress, self.escape_pressed)
+            notes += scene_mi.integrator().approximations
         finally:
             shutil.rmtree(folder, ignore_errors=True)
+            if not self.is_preview:
+                self._report_notes(warnings + notes)
         self._write_result(depsgraph, frame, crop or (0, 0, *size))
         LAST_RENDER.update(passes=frame.passes, calls=frame.calls, samples=frame.samples, rays=frame.rays,
                            refined=frame.refined, aa=opts.integrator["aa"], render_seconds=frame.seconds,
                            cancelled=frame.cancelled,
                            seconds=time.perf_counter() - start)
         self.update_stats(stats, f"Done: {frame.rays} rays in {frame.seconds:.2f} s")
+
+    def _report_notes(self, notes: list[str]) -> None:
+        """Each approximation of this render once, in the report area and the Info editor."""
+        notes = pipeline.unique_notes(notes)
+        LAST_RENDER["reported"] = notes
+        for note in notes:
+            self.report({"WARNING"}, f"Whitted: {note}")
+
+    # -- the Rendered viewport (viewport.Session does the work) ----------------------------------
+
+    def view_update(self, context, depsgraph):
+        try:
+            self._viewport_session().update(depsgraph)
+        except Exception as e:  # the viewport must keep the UI alive: say it, draw nothing
+            traceback.print_exc()
+            self.report({"ERROR"}, f"Whitted: {_one_line(e)}")
+
+    def view_draw(self, context, depsgraph):
+        self._viewport_session().draw(self, context)
+
+    def _viewport_session(self):
+        session = getattr(self, "_viewport", None)
+        if session is None:
+            from . import viewport
+
+            session = self._viewport = viewport.Session()
+        return session
+
+    def __del__(self):
+        session = getattr(self, "_viewport", None)
+        if session is not None:
+            session.stop()
 
     def escape_pressed(self) -> bool:
         """Blender's test_break. (A Python subclass cannot override an RNA function such as
@@ -114,6 +158,10 @@ class WhittedEngineBase:
             normal = layer.passes.get("Normal")
             if normal is not None:
                 normal.rect = _rect(frame.normal)
+            for name, image in frame.extra.items():
+                target = layer.passes.get(name)
+                if target is not None:
+                    target.rect = _rect(image)
         except Exception:
             self.end_result(result, cancel=True)
             raise
@@ -128,18 +176,66 @@ class WhittedRenderEngine(WhittedEngineBase, bpy.types.RenderEngine):
     bl_use_postprocess = True
 
 
-def render_options(scene, settings, size, crop, summary, camera, is_preview) -> pipeline.RenderOptions:
-    """The pipeline's options from the scene's Whitted settings (smaller and faster for previews)."""
-    integrator = {**export.integrator_settings(settings, is_preview), "aovs": "depth,normal"}
+def render_options(scene, settings, size, crop, summary, camera, is_preview,
+                   view_layer=None) -> pipeline.RenderOptions:
+    """The pipeline's options from the scene's Whitted settings (smaller and faster for previews)
+    and the passes ``view_layer`` asks for. Film > Transparent hides what the camera sees of the
+    emitters and the world (the integrator's ``hide_emitters``), so that alpha is 0 there, as in Cycles."""
+    passes = tuple(p.name for p in pipeline.PASSES if p.name not in ("Depth", "Normal")
+                   and not is_preview and getattr(view_layer, p.switch, False))
+    transparent = bool(scene.render.film_transparent) or is_preview
+    integrator = {**export.integrator_settings(settings, is_preview), "aovs": pipeline.integrator_aovs(passes)}
+    if transparent:
+        integrator["hide_emitters"] = True
     rot = camera.matrix_world.to_3x3().normalized()
+    m = scene.world.mist_settings if scene.world is not None else None
+    mist = (float(m.start), float(m.depth), str(m.falloff)) if m is not None else pipeline.RenderOptions.mist
     return pipeline.RenderOptions(
         resolution=size, crop=crop,
         samples=settings.preview_samples if is_preview else settings.samples,
         antialiasing="STRATIFIED" if is_preview else settings.antialiasing,
         seed=settings.seed, integrator=integrator,
-        transparent=bool(scene.render.film_transparent) or is_preview,
+        transparent=transparent,
         meters_per_unit=summary.meters_per_unit,
-        camera_rotation=[[float(rot[r][c]) for c in range(3)] for r in range(3)])
+        camera_rotation=[[float(rot[r][c]) for c in range(3)] for r in range(3)],
+        passes=passes,
+        mist=mist)
+
+
+def object_indices(depsgraph, shape_objects: dict[str, str]) -> dict[str, int]:
+    """{Mitsuba shape id: the Blender object's pass index} (the Object Index pass)."""
+    index = {}
+    for obj in depsgraph.objects:
+        original = obj.original if obj.original is not None else obj
+        index[original.name_full] = index[original.name] = int(original.pass_index)
+    return {shape: index.get(name, 0) for shape, name in shape_objects.items()}
+
+
+def sensor_facts(sensor) -> dict:
+    """What the loaded Mitsuba sensor renders of the lens and the shutter."""
+    return {"thin_lens": str(sensor).startswith("ThinLensCamera"), "shutter": float(sensor.shutter_open_time())}
+
+
+def unrendered_settings(scene, camera, sensor: dict) -> list[str]:
+    """The lens and shutter settings switched on that the loaded scene does not render: depth of
+    field without a thin-lens sensor, motion blur with a shutter that never opens."""
+    notes = []
+    cam = getattr(camera, "data", None)
+    if getattr(cam, "dof", None) is not None and cam.dof.use_dof and not sensor["thin_lens"]:
+        notes.append(f"camera '{camera.name}': Depth of Field is not rendered (the image is in focus everywhere)")
+    if scene.render.use_motion_blur and sensor["shutter"] <= 0.0:
+        notes.append("Motion Blur is not rendered (the frame is rendered at one instant)")
+    return notes
+
+
+def unproduced_passes(view_layer) -> list[str]:
+    """The passes ``view_layer`` asks for that this engine does not produce, named in one note."""
+    names = [name for switch, name in pipeline.NOT_PRODUCED if getattr(view_layer, switch, False)]
+    names += [f"AOV '{aov.name}'" for aov in getattr(view_layer, "aovs", ())]
+    names += [f"light group '{g.name}'" for g in getattr(view_layer, "lightgroups", ())]
+    if not names:
+        return []
+    return [f"view layer '{view_layer.name}': passes not produced by this engine: {', '.join(names)}"]
 
 
 def _rect(image: np.ndarray) -> np.ndarray:

@@ -109,32 +109,14 @@ class WhittedMaterialSettings(bpy.types.PropertyGroup):
 classes = (WhittedRenderSettings, WhittedMaterialSettings)
 
 
-@bpy.app.handlers.persistent
-def migrate_settings(_=None) -> None:
-    """After a file loads: a float setting stored as an integer (``memory_budget`` was an
-    IntProperty before the schema) would be ignored by Blender, which reads a stored value only
-    where its type matches; keep the user's value as a float."""
-    floats = [s.name for s in schema.blender_settings() if s.kind == "float"]
-    for scene in bpy.data.scenes:
-        w = scene.whitted
-        for name in floats:
-            raw = w.get(name)
-            if isinstance(raw, int):
-                del w[name]
-                setattr(w, name, float(raw))
-
-
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     bpy.types.Scene.whitted = PointerProperty(type=WhittedRenderSettings)
     bpy.types.Material.whitted = PointerProperty(type=WhittedMaterialSettings)
-    bpy.app.handlers.load_post.append(migrate_settings)
 
 
 def unregister():
-    if migrate_settings in bpy.app.handlers.load_post:
-        bpy.app.handlers.load_post.remove(migrate_settings)
     del bpy.types.Material.whitted
     del bpy.types.Scene.whitted
     for cls in reversed(classes):

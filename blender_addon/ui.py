@@ -1,27 +1,74 @@
-"""Panels, chosen per engine through ``COMPAT_ENGINES``. Nothing renders here."""
+"""Panels, chosen per engine through ``COMPAT_ENGINES``. Nothing renders here.
+
+At registration the engine joins every panel of Blender's that is marked for any engine
+(``BLENDER_RENDER`` in its ``COMPAT_ENGINES``: mesh data, object visibility, physics, output,
+custom properties ...), as Cycles' and the well-known external engines do, and the EEVEE panels
+of :data:`BLENDER_PANELS`; :data:`SKIPPED_PANELS` stay hidden. It leaves at unregistration the sets
+it joined, and only those (some sets are shared by several panels).
+"""
 
 import bpy
 
+from . import pipeline
+
 ENGINE = "WHITTED"
 
-# Blender's own panels that make sense for this engine (lights, camera, output, materials, world).
+# EEVEE's and Workbench's panels that show what this engine renders (the light with its spot
+# shape, the camera's depth of field, materials, the world, the Passes parent panel).
 BLENDER_PANELS = (
     "RENDER_PT_format", "RENDER_PT_format_presets", "RENDER_PT_frame_range", "RENDER_PT_output",
     "RENDER_PT_encoding", "RENDER_PT_color_management", "RENDER_PT_color_management_curves",
-    "DATA_PT_context_light", "DATA_PT_preview", "DATA_PT_light", "DATA_PT_EEVEE_light", "DATA_PT_spot",
+    "DATA_PT_context_light", "DATA_PT_preview", "DATA_PT_EEVEE_light", "NODE_DATA_PT_EEVEE_light", "DATA_PT_spot",
     "DATA_PT_context_camera", "DATA_PT_lens", "DATA_PT_camera", "DATA_PT_camera_display",
     "DATA_PT_camera_safe_areas", "DATA_PT_camera_background_image", "CAMERA_PT_presets",
+    "DATA_PT_camera_dof", "DATA_PT_camera_dof_aperture",
     "MATERIAL_PT_preview", "EEVEE_MATERIAL_PT_context_material", "EEVEE_MATERIAL_PT_surface",
     "MATERIAL_PT_viewport", "WORLD_PT_context_world", "EEVEE_WORLD_PT_surface",
     "VIEWLAYER_PT_layer", "VIEWLAYER_PT_layer_passes",
 )
+# Marked BLENDER_RENDER but shown by a fuller panel above: the generic Light panels draw the
+# light's type alone (DATA_PT_EEVEE_light draws it and everything else).
+SKIPPED_PANELS = frozenset({"DATA_PT_light", "NODE_DATA_PT_light"})
+
+_joined: list = []  # the COMPAT_ENGINES sets this add-on added ENGINE to
 
 
-def _blender_panels():
-    for name in BLENDER_PANELS:
-        panel = getattr(bpy.types, name, None)
-        if panel is not None and hasattr(panel, "COMPAT_ENGINES"):
-            yield panel
+def _all_panels():
+    seen, todo = set(), list(bpy.types.Panel.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        if cls not in seen:
+            seen.add(cls)
+            todo += cls.__subclasses__()
+    return seen
+
+
+def blender_panels() -> list:
+    """Blender's panels this engine shows: the ``BLENDER_RENDER`` ones and :data:`BLENDER_PANELS`,
+    less :data:`SKIPPED_PANELS` and the add-on's own."""
+    named = set(BLENDER_PANELS)
+    out = []
+    for panel in _all_panels():
+        engines = getattr(panel, "COMPAT_ENGINES", None)
+        name = panel.__name__
+        if not isinstance(engines, set) or name in SKIPPED_PANELS or name.startswith("WHITTED_"):
+            continue
+        if "BLENDER_RENDER" in engines or name in named:
+            out.append(panel)
+    return sorted(out, key=lambda p: p.__name__)
+
+
+def _join_blender_panels() -> None:
+    for panel in blender_panels():
+        engines = panel.COMPAT_ENGINES
+        if ENGINE not in engines:
+            engines.add(ENGINE)
+            _joined.append(engines)
+
+
+def _leave_blender_panels() -> None:
+    while _joined:
+        _joined.pop().discard(ENGINE)
 
 
 class WhittedButtonsPanel:
@@ -71,6 +118,8 @@ class WHITTED_RENDER_PT_tracing(WhittedButtonsPanel, bpy.types.Panel):
         col.prop(s, "ambient")
         col.prop(s, "shadows")
         col.prop(s, "area_samples")
+        col.prop(s, "glossy_depth")
+        col.prop(s, "glossy_samples")
         col.prop(s, "hide_emitters")
 
 
@@ -116,19 +165,80 @@ class WHITTED_MATERIAL_PT_whitted(WhittedButtonsPanel, bpy.types.Panel):
         col.prop(m, "fresnel")
 
 
-classes = (WHITTED_RENDER_PT_sampling, WHITTED_RENDER_PT_tracing, WHITTED_RENDER_PT_performance,
-           WHITTED_MATERIAL_PT_whitted)
+class WHITTED_RENDER_PT_film(WhittedButtonsPanel, bpy.types.Panel):
+    bl_label = "Film"
+    bl_context = "render"
+    bl_options = {"DEFAULT_CLOSED"}  # noqa: RUF012
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.prop(context.scene.render, "film_transparent", text="Transparent")
+        col = layout.column(align=True)
+        col.label(text="Pixel Filter: Box, 1 pixel (each pixel is the mean of its own samples)")
+
+
+class WHITTED_RENDER_PT_motion_blur(WhittedButtonsPanel, bpy.types.Panel):
+    bl_label = "Motion Blur"
+    bl_context = "render"
+    bl_options = {"DEFAULT_CLOSED"}  # noqa: RUF012
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.render, "use_motion_blur", text="")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        rd = context.scene.render
+        layout.active = rd.use_motion_blur
+        col = layout.column()
+        col.prop(rd, "motion_blur_position", text="Position")
+        col.prop(rd, "motion_blur_shutter")
+
+
+class WhittedPassesPanel(WhittedButtonsPanel):
+    bl_context = "view_layer"
+    bl_parent_id = "VIEWLAYER_PT_layer_passes"
+
+    def draw_switches(self, context, names):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        col = layout.column(heading="Include", align=True)
+        for p in pipeline.PASSES:
+            if p.name in names:
+                col.prop(context.view_layer, p.switch, text=p.name)
+
+
+class WHITTED_VIEWLAYER_PT_passes_data(WhittedPassesPanel, bpy.types.Panel):
+    bl_label = "Data"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.column(heading="Include").prop(context.view_layer, "use_pass_combined")
+        self.draw_switches(context, ("Depth", "Mist", "Position", "Normal", "UV", "Object Index"))
+
+
+class WHITTED_VIEWLAYER_PT_passes_light(WhittedPassesPanel, bpy.types.Panel):
+    bl_label = "Light"
+
+    def draw(self, context):
+        self.draw_switches(context, ("Diffuse Color", "Emission"))
+
+
+classes = (WHITTED_RENDER_PT_sampling, WHITTED_RENDER_PT_tracing, WHITTED_RENDER_PT_film,
+           WHITTED_RENDER_PT_motion_blur, WHITTED_RENDER_PT_performance, WHITTED_MATERIAL_PT_whitted,
+           WHITTED_VIEWLAYER_PT_passes_data, WHITTED_VIEWLAYER_PT_passes_light)
 
 
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
-    for panel in _blender_panels():
-        panel.COMPAT_ENGINES.add(ENGINE)
+    _join_blender_panels()
 
 
 def unregister():
-    for panel in _blender_panels():
-        panel.COMPAT_ENGINES.discard(ENGINE)
+    _leave_blender_panels()
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

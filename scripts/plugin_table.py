@@ -11,7 +11,8 @@ per-pixel Z-test and mean error). A plugin is
 
 * **exact** when whitted matches within noise,
 * **documented approximation** when it does not but the integrator names what it approximates,
-* **differs** when it does not and nothing says why (a bug to fix),
+* **differs** when it does not and nothing says why (a bug to fix, or a reference too noisy for the
+  test: :data:`NOISY_REFERENCE` gives the evidence),
 * **refused** when the scene cannot be loaded or rendered (the message),
 * **untested** when there is no data to load it with (:data:`UNTESTED` says why) or Mitsuba's path,
   the reference, fails on it.
@@ -75,6 +76,14 @@ BSDFS = {
 # Plugins that cannot be exercised without data this repository cannot ship.
 UNTESTED = {"measured": "needs a measured BRDF from the RGL database (not redistributable here); Mitsuba loads "
                         "nothing without one"}
+
+# Rows whose reference is known to be too noisy for the per-pixel Z-test at the table's sample count,
+# with the evidence (noise makes p rise with the samples; a bias would make it fall).
+NOISY_REFERENCE = {
+    "roughplastic": "the wrapped path lights roughplastic's glossy lobe by emitter samples alone (its diffuse lobe "
+                    "keeps BSDF sampling from carrying direct light), heavy-tailed under the sky at the sphere's "
+                    "grazing top: min p rises from 1e-24 at 4096 spp to 4e-13 at 16384 spp, as noise does",
+}
 
 LAMP = '<emitter type="point"><point name="position" x="1.5" y="4" z="-2"/><rgb name="intensity" value="20"/></emitter>'
 SKY = '<emitter type="constant"><rgb name="radiance" value="0.3, 0.35, 0.45"/></emitter>'
@@ -220,7 +229,8 @@ def _serialized_quad() -> bytes:
 
 def classify(run) -> tuple[str, str]:
     if run.outcome is None and run.reason and "no reference: " in run.reason:
-        return "untested", run.reason[run.reason.index("no reference: ") + 14:].splitlines()[0]
+        text = run.reason[run.reason.index("no reference: ") + 14:].splitlines()[0]
+        return "untested", re.sub(r"\(r\d+\)", "", text)  # Dr.Jit's variable ids change from run to run
     if run.outcome is None:
         lines = run.reason.strip().splitlines() if run.reason else ["refused"]
         # the first exception of a chained traceback is the cause (the last line may only say "see above")
@@ -240,6 +250,12 @@ def classify(run) -> tuple[str, str]:
     if approx:
         return "documented approximation", f"{approx} ({detail})"
     return "differs", detail
+
+
+def _noted(rows):
+    """Rows that differ where the reference is known to be noisy say so."""
+    return [(k, n, c, f"{d}; {NOISY_REFERENCE[n]}" if c == "differs" and n in NOISY_REFERENCE else d)
+            for k, n, c, d in rows]
 
 
 def table(rows) -> str:
@@ -265,6 +281,8 @@ def _worker(folder: Path, chosen: list[tuple[str, str]], spp: int) -> None:
         run = scene_check.run(path, None, spp)
         verdict, detail = classify(run)
         print(json.dumps([kind, name, verdict, detail, time.perf_counter() - t0]), flush=True)
+        if run.outcome is None:
+            return  # a failed render can leave Dr.Jit inside a recording: the rest go to a fresh process
 
 
 def check_all(chosen: list[tuple[str, str]], spp: int) -> list[tuple[str, str, str, str]]:
@@ -320,7 +338,7 @@ def main(argv=None) -> int:
     if args.only:
         names = set(args.only.split(","))
         chosen = [p for p in chosen if p[1] in names]
-    rows = check_all(chosen, args.spp)
+    rows = _noted(check_all(chosen, args.spp))
     text = table(rows)
     if args.output:
         Path(args.output).write_text(text + "\n")

@@ -22,3 +22,11 @@ def _variant():
     yield
     if mi.variant() != VARIANT:
         whitted_plugin.set_variant(VARIANT)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``make test`` runs ``-n auto --dist loadgroup``) every Blender test goes to
+    one worker: they share the session's built add-on zip and its output folder."""
+    for item in items:
+        if item.nodeid.startswith("tests/blender/"):
+            item.add_marker(pytest.mark.xdist_group("blender"))

@@ -61,3 +61,50 @@ def run_suite(cases: list[Case], quality: Quality, progress: Callable[[CaseRun],
             progress(run)
     suite.seconds = time.perf_counter() - t0
     return suite
+
+
+def run_named_case(name: str, quality: str) -> CaseRun:
+    """Run the case called ``name`` at suite quality ``quality`` here (on a Dask worker). The case
+    goes by name, not pickled; the run comes back without it (its ``case`` is None) for the
+    caller to fill in."""
+    from . import render
+    from .case import SUITES
+    from .cases import ALL
+
+    render.ensure_variant()
+    run = run_case(next(c for c in ALL if c.name == name), SUITES[quality])
+    run.case = None
+    return run
+
+
+def run_suite_parallel(cases: list[Case], quality: Quality, client,
+                       progress: Callable[[CaseRun], None] | None = None) -> SuiteRun:
+    """:func:`run_suite` with the cases as tasks of a Dask ``client``, run in parallel; the runs are
+    reported as they finish and kept in the cases' order (the report is the same as a serial run's)."""
+    from distributed import as_completed
+
+    t0 = time.perf_counter()
+    by_key = {}
+    for case in cases:
+        future = client.submit(run_named_case, case.name, quality.name, key=f"validate-{case.name}-{t0}",
+                               pure=False)
+        by_key[future.key] = (case, future)
+    done: dict[str, CaseRun] = {}
+    try:
+        for future in as_completed([f for _, f in by_key.values()]):
+            case = by_key[future.key][0]
+            if future.status == "error":
+                exc = future.exception()
+                run = CaseRun(case, "error", 0.0, reason=f"{type(exc).__name__}: {exc}")
+            else:
+                run = future.result()
+                run.case = case
+            done[case.name] = run
+            if progress is not None:
+                progress(run)
+    except BaseException:
+        client.cancel([f for _, f in by_key.values()])
+        raise
+    suite = SuiteRun(quality.name, [done[c.name] for c in cases])
+    suite.seconds = time.perf_counter() - t0
+    return suite

@@ -79,26 +79,17 @@ def _name(obj) -> str:
     return type(obj).__name__ if name in ("BSDF", "Emitter", "Shape", "Integrator", "Sensor") else name
 
 
-def _flag(obj, flag) -> bool:
-    return mi.has_flag(obj.flags(), flag)
-
-
 def inventory(scene: mi.Scene) -> Inventory:
     """Walk the scene's objects: shapes and their BSDFs, emitters, the first sensor and its parts,
     and the integrator's own list of approximations when it has one (``integrator.approximations``,
     a list or a function of the scene)."""
     inv = Inventory()
-    smooth = set()
     for shape in scene.shapes():
         inv.shapes.append(_name(shape))
         bsdf = shape.bsdf()
         if bsdf is None:
             continue
-        name = _name(bsdf)
-        inv.bsdfs.append(name)
-        if _flag(bsdf, mi.BSDFFlags.Smooth) and not _flag(bsdf, mi.BSDFFlags.DiffuseReflection) \
-                and name not in ("WhittedBSDF",):
-            smooth.add(name)
+        inv.bsdfs.append(_name(bsdf))
     for e in scene.emitters():
         inv.emitters.append(_name(e))
     sensor = scene.sensors()[0]
@@ -108,12 +99,8 @@ def inventory(scene: mi.Scene) -> Inventory:
     listed = getattr(integ, "approximations", None)
     if callable(listed):
         listed = listed(scene)
-    if listed:
+    if listed:  # whitted's include what its rough lobes get (glossy rays, or shadow rays only and why)
         inv.approximations += [str(a) for a in listed]
-    if smooth:
-        inv.approximations.append(
-            f"{', '.join(sorted(smooth))}: non-delta glossy lobes are lit by shadow rays only and gather no "
-            "indirect light (Whitted's transport; exact against the wrapped path)")
     return inv
 
 
@@ -164,6 +151,13 @@ def load(path: str | Path, resolution: tuple[int, int] | None = None, integrator
             old_text = ", ".join(f"{float(v):g}" for v in np.ravel(old)) if k == "ambient" else old
             notes.append(f"{k} {old_text} -> {new} for the comparison: path has no counterpart of that model "
                          "(it is checked by the suite's closed-form cases)")
+    glossy = {k: v for k, v in reference.glossy_overrides(scene).items() if k not in overrides}
+    if glossy:  # path's glossy wrapper samples glossy lobes at every hit: so must whitted
+        notes.append(", ".join(f"{k} {getattr(c, k)} -> {v}" for k, v in glossy.items()) + " for the comparison: "
+                     "path samples the glossy lobes at every hit (one ray each, so the tree does not grow)")
+        overrides.update(glossy)
+        scene, opts = _load(resolution)
+        c = scene.integrator().config
     notes += opts.notes
     return Prepared(scene, c, notes, path, resolution)
 
@@ -177,10 +171,11 @@ def _path_integrator(config) -> mi.Integrator:
 def _reference_scene(prep: Prepared):
     """The same scene with every BSDF wrapped: returns (scene, restore) where ``restore()`` undoes it."""
     shapes = list(prep.scene.shapes())
+    glossy = reference.wraps_glossy(prep.config)
     if not any(s.class_name() == "Instance" for s in shapes):
         saved = [s.bsdf() for s in shapes]
         for s in shapes:
-            s.set_bsdf(mi.load_dict(reference.wrap(s.bsdf())))
+            s.set_bsdf(mi.load_dict(reference.wrap(s.bsdf(), glossy)))
 
         def restore():
             for s, b in zip(shapes, saved, strict=True):
@@ -190,24 +185,28 @@ def _reference_scene(prep: Prepared):
     if prep.source.suffix.lower() == ".xml":
         from whitted_plugin.scene_io import LoadOptions, load_scene
 
-        scene = load_scene(prep.source, LoadOptions(resolution=prep.resolution), xml_edit=wrap_xml_bsdfs)
+        scene = load_scene(prep.source, LoadOptions(resolution=prep.resolution),
+                           xml_edit=lambda root: wrap_xml_bsdfs(root, glossy))
         return scene, lambda: None
     from whitted_plugin import usd
 
     d = usd.scene_dict(prep.source, resolution=prep.resolution)
-    return mi.load_dict(_wrap_dict(d), parallel=False), lambda: None
+    return mi.load_dict(_wrap_dict(d, glossy), parallel=False), lambda: None
 
 
-def wrap_xml_bsdfs(root) -> None:
+def wrap_xml_bsdfs(root, glossy: bool = False) -> None:
     """Put the wrapper around every BSDF of a Mitsuba XML ``<scene>`` (an ElementTree element), shape
     groups included: named BSDF definitions at the top (so every ``<ref>`` to one gets the wrapped
-    one), each shape's own ``<bsdf>``, and a wrapped diffuse for shapes with none."""
+    one), each shape's own ``<bsdf>``, and a wrapped diffuse for shapes with none. ``glossy``: the
+    wrapper samples glossy lobes too (:func:`whitted_plugin.reference.wrap`)."""
     import xml.etree.ElementTree as ET
 
     name = reference.register()
 
     def wrapped(bsdf):
         outer = ET.Element("bsdf", type=name)
+        if glossy:
+            ET.SubElement(outer, "boolean", name="glossy", value="true")
         for key in ("id", "name"):
             if key in bsdf.attrib:
                 outer.set(key, bsdf.attrib.pop(key))
@@ -231,18 +230,18 @@ def wrap_xml_bsdfs(root) -> None:
             shape.append(wrapped(ET.Element("bsdf", type="diffuse")))
 
 
-def _wrap_dict(d: dict) -> dict:
+def _wrap_dict(d: dict, glossy: bool = False) -> dict:
     """A scene dictionary with the wrapper around every shape's BSDF, shape groups included."""
     out = {}
     for key, value in d.items():
         if isinstance(value, mi.Shape):
-            value.set_bsdf(mi.load_dict(reference.wrap(value.bsdf())))
+            value.set_bsdf(mi.load_dict(reference.wrap(value.bsdf(), glossy)))
         elif isinstance(value, dict) and value.get("type") == "shapegroup":
-            value = _wrap_dict(value)
+            value = _wrap_dict(value, glossy)
         elif isinstance(value, dict) and "bsdf" in value:
-            value = dict(value, bsdf=reference.wrap(value["bsdf"]))
+            value = dict(value, bsdf=reference.wrap(value["bsdf"], glossy))
         elif isinstance(value, dict) and value.get("type") in _SHAPES:
-            value = dict(value, bsdf=reference.wrap({"type": "diffuse"}))
+            value = dict(value, bsdf=reference.wrap({"type": "diffuse"}, glossy))
         out[key] = value
     return out
 

@@ -18,6 +18,20 @@ scene (:func:`whittedize`) changes only what those two strategies see:
 * ``pdf`` is 0: no smooth-lobe direction can be produced by BSDF sampling, so emitter samples take
   the full MIS weight and are not double-counted (with delta lights only the pdf is never read).
 
+With glossy rays (the wrapper's ``glossy`` property, for ``whitted``'s ``glossy_depth``),
+``sample`` also draws the wrapped BSDF's glossy lobes (only for BSDFs whose glossy lobes can be
+sampled alone, :func:`~whitted_plugin.integrators.glossy.spawns_glossy`), with their weights but
+pdf 0: ``path`` then weights the emission such a path finds next by 0, so the light reaching a
+glossy lobe straight from an emitter is the emitter samples' alone (``eval`` is the whole BSDF,
+``pdf`` still 0), and what the glossy direction sees beyond its first emission (lit surfaces,
+mirrors, more glossy lobes) is the BSDF samples'. Where every smooth lobe of the BSDF is glossy
+(``roughconductor``, ``roughdielectric``), ``pdf`` is the glossy lobes' and the sampled pdf is
+kept: ``path``'s own MIS then splits the emitted light between its two strategies exactly (nothing
+diffuse is left for the emitter samples alone), with much less noise where a sharp lobe sees a
+bright emitter that the emitter samples rarely pick. That is the same integral ``whitted`` splits
+between its shadow and glossy rays by MIS, estimated differently; with ``glossy_depth >=
+max_depth`` every hit of both samples its glossy lobes, so the transports are the same.
+
 What is left is Whitted's recursion, estimated without bias; with ``max_depth`` one more than
 ``whitted``'s (``path`` counts the emitter connection as a bounce) and Russian roulette pushed
 past it, the two integrators converge to the same image. The validation suite
@@ -34,6 +48,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .integrators.glossy import GLOSSY, resolve_depth, spawns_glossy
 from .registry import register as register_plugins
 
 NAME = "whitted_delta_only"
@@ -66,24 +81,35 @@ def _define() -> type:
             self.nested = props["nested"]
             self.m_flags = self.nested.flags()
             self.m_components = [self.nested.flags(i) for i in range(self.nested.component_count())]
-            self.delta = mi.has_flag(self.m_flags, mi.BSDFFlags.Delta)
+            self.glossy = bool(props.get("glossy", False)) and spawns_glossy(self.nested)
+            self.types = int(mi.BSDFFlags.Delta) | (GLOSSY if self.glossy else 0)
+            self.delta = mi.has_flag(self.m_flags, mi.BSDFFlags.Delta) or self.glossy
+            # Every smooth lobe glossy (no diffuse one): path's own MIS splits the light exactly (see the module).
+            self.mis = self.glossy and not any(int(f) & int(mi.BSDFFlags.Diffuse) for f in self.m_components)
 
         def sample(self, ctx, si, sample1, sample2, active=True):
             if not self.delta:
                 return dr.zeros(mi.BSDFSample3f), mi.Color3f(0.0)
-            sub = mi.BSDFContext(ctx.mode, ctx.type_mask & +mi.BSDFFlags.Delta, ctx.component)
+            sub = mi.BSDFContext(ctx.mode, ctx.type_mask & self.types, ctx.component)
             bs, w = self.nested.sample(sub, si, sample1, sample2, active)
             ok = active & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+            if self.glossy:  # pdf 0 unless self.mis: the emission it finds is the emitter samples' (see the module)
+                glossy = active & ~ok & ((mi.UInt32(bs.sampled_type) & GLOSSY) != 0) & (bs.pdf > 0)
+                if not self.mis:
+                    bs.pdf = dr.select(glossy, 0.0, bs.pdf)
+                ok |= glossy
             return bs, dr.select(ok, w, 0.0)
 
         def eval(self, ctx, si, wo, active=True):
             return self.nested.eval(ctx, si, wo, active)
 
         def pdf(self, ctx, si, wo, active=True):
-            return mi.Float(0.0)
+            if not self.mis:
+                return mi.Float(0.0)
+            return self.nested.pdf(mi.BSDFContext(ctx.mode, ctx.type_mask & self.types, ctx.component), si, wo, active)
 
         def eval_pdf(self, ctx, si, wo, active=True):
-            return self.nested.eval(ctx, si, wo, active), mi.Float(0.0)
+            return self.nested.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
 
         def eval_diffuse_reflectance(self, si, active=True):
             return self.nested.eval_diffuse_reflectance(si, active)
@@ -94,18 +120,23 @@ def _define() -> type:
     return DeltaOnly
 
 
-def wrap(bsdf: dict | mi.BSDF) -> dict:
-    """One BSDF (a dictionary or a loaded plugin) inside the wrapper."""
+def wrap(bsdf: dict | mi.BSDF, glossy: bool = False) -> dict:
+    """One BSDF (a dictionary or a loaded plugin) inside the wrapper; ``glossy``: sample its glossy
+    lobes too (``whitted`` with glossy rays at every hit)."""
     register()
-    return {"type": NAME, "nested": mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf}
+    out = {"type": NAME, "nested": mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf}
+    if glossy:
+        out["glossy"] = True
+    return out
 
 
-def whittedize(scene: dict) -> dict:
-    """The scene dictionary with every shape's BSDF wrapped in :data:`NAME` (for ``path`` = Whitted)."""
+def whittedize(scene: dict, glossy: bool = False) -> dict:
+    """The scene dictionary with every shape's BSDF wrapped in :data:`NAME` (for ``path`` = Whitted;
+    ``glossy``: = Whitted with ``glossy_depth >= max_depth``)."""
     out = {}
     for key, value in scene.items():
         if isinstance(value, dict) and "bsdf" in value:
-            value = dict(value, bsdf=wrap(value["bsdf"]))
+            value = dict(value, bsdf=wrap(value["bsdf"], glossy))
         out[key] = value
     return out
 
@@ -181,3 +212,53 @@ def whitted_bsdf_scene(width: int) -> dict:
         "spot": {"type": "spot", "to_world": _transform(np.asarray(spot.matrix)),
                  "intensity": _rgb([30, 26, 22]), "cutoff_angle": 35.0},
     }
+
+
+ROUGH_BSDFS = {
+    "conductor": {"type": "roughconductor", "alpha": 0.2},
+    "dielectric": {"type": "roughdielectric", "alpha": 0.2},
+    "plastic": {"type": "roughplastic", "alpha": 0.2, "diffuse_reflectance": _rgb([0.2, 0.3, 0.6])},
+}
+
+
+def glossy_scene(width: int, height: int) -> dict:
+    """The glossy rays' comparison scene: a rough conductor, dielectric and plastic sphere (GGX, alpha
+    0.2) side by side on a checkered diffuse floor, lit by a point light, a small area light and a
+    constant environment (every kind of emitter the glossy rays' MIS weights treat); box filter,
+    independent sampler, no integrator. The conductor is on the right of the frame, the plastic on the left."""
+    sensor = {
+        "type": "perspective", "fov": 55,
+        "to_world": mi.ScalarTransform4f().look_at([0, 1.2, -4.2], [0, 0.6, 0], [0, 1, 0]),
+        "sampler": {"type": "independent"},
+        "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"},
+                 "pixel_format": "rgb", "sample_border": False},
+    }
+    checker = {"type": "checkerboard", "color0": 0.2, "color1": 0.8, "to_uv": mi.ScalarTransform3f().scale(8)}
+    scene = {
+        "type": "scene", "sensor": sensor,
+        "floor": _plane_y0(5.0, {"type": "diffuse", "reflectance": checker}),
+        "lamp": {"type": "point", "position": [2, 4, -2], "intensity": 30.0},
+        "panel": {"type": "rectangle", "emitter": {"type": "area", "radiance": 6.0},
+                  "to_world": mi.ScalarTransform4f().translate([-1.5, 2.5, -1]).rotate([1, 0, 0], 90).scale(0.6)},
+        "sky": {"type": "constant", "radiance": 0.3},
+    }
+    for x, name in zip((-1.7, 0.0, 1.7), ROUGH_BSDFS, strict=True):
+        scene[name] = {"type": "sphere", "center": [x, 0.8, 0.0], "radius": 0.75, "bsdf": ROUGH_BSDFS[name]}
+    return scene
+
+
+def glossy_overrides(scene: mi.Scene) -> dict:
+    """The ``whitted`` settings under which ``path`` with the glossy wrapper computes the transport
+    of ``scene``'s ``whitted`` integrator: glossy rays at every hit (``glossy_depth`` = ``max_depth``),
+    one per hit (so the tree does not grow); ``{}`` when it spawns no glossy rays in that scene."""
+    integrator = scene.integrator()
+    glossy, c = integrator.wavefront.lighting.glossy, integrator.config
+    if glossy is None or not any(spawns_glossy(b) for b in integrator.scene_lobes(scene).bsdfs):
+        return {}
+    wanted = {"glossy_depth": glossy.max_depth, "glossy_samples": 1}
+    return {} if glossy.depth >= glossy.max_depth and c.glossy_samples == 1 else wanted
+
+
+def wraps_glossy(config) -> bool:
+    """Whether ``path``'s wrapper must sample glossy lobes to match ``whitted`` with ``config``."""
+    return resolve_depth(config.glossy_depth, config.shading) > 0

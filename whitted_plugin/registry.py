@@ -41,6 +41,7 @@ def register() -> dict[str, type]:
     """
     from .bsdfs import whitted as whitted_bsdf
     from .integrators import whitted as whitted_integrator
+    from .sensors import equirectangular
 
     variant = mi.variant()
     if variant is None:
@@ -52,5 +53,7 @@ def register() -> dict[str, type]:
         integrator = whitted_integrator.define()
         mi.register_bsdf(BSDF_NAME, lambda props: bsdf(props))
         mi.register_integrator(INTEGRATOR_NAME, lambda props: integrator(props))
-        _registered[variant] = {"bsdf": bsdf, "integrator": integrator}
+        sensor = equirectangular.define()
+        mi.register_sensor(equirectangular.NAME, lambda props: sensor(props))
+        _registered[variant] = {"bsdf": bsdf, "integrator": integrator, "sensor": sensor}
     return _registered[variant]

@@ -228,7 +228,7 @@ def parse_size_mb(text: str) -> float:
 SHADINGS = ("physical", "classic")
 SHADOWS = ("opaque", "transmissive")
 AA_MODES = ("sampler", "grid", "jitter", "adaptive")
-AOVS = ("depth", "normal", "albedo", "rays")
+AOVS = ("depth", "normal", "albedo", "rays", "position", "uv", "emission", "shape_index")
 
 SETTINGS: tuple[Setting, ...] = (
     Setting("max_depth", "int", 8, "Longest chain of rays, the eye ray included (-1: unlimited).",
@@ -256,6 +256,16 @@ SETTINGS: tuple[Setting, ...] = (
     Setting("area_samples", "int", 16, "Stratified shadow samples per area light or environment.",
             "Rounded up to a square (16 = 4 x 4).",
             minimum=1, cli="--area-samples", metavar="N", blender="Area Light Samples", soft_max=256),
+    Setting("glossy_depth", "int", -1, "Hits, from the eye ray's, whose rough lobes spawn glossy rays (-1: automatic).",
+            "The glossy and translucent lobes (rough metal, frosted glass, plastic's highlight) of the first "
+            "`glossy_depth` hits of a chain send `glossy_samples` rays each, combined with the shadow rays by "
+            "multiple importance sampling; deeper hits light them by shadow rays only, as Whitted's transport "
+            "does. -1: 2 in `physical` shading, 0 (off, the seed's picture) in `classic`. The rays of a tree grow "
+            "as `glossy_samples^glossy_depth`.",
+            minimum=0, also=(-1,), cli="--glossy-depth", metavar="D", blender="Glossy Depth", soft_max=8),
+    Setting("glossy_samples", "int", 4, "Glossy rays per hit of a rough lobe (stratified).",
+            "Rounded up to a square (4 = 2 x 2), strata of the BSDF's 2D sample.",
+            minimum=1, cli="--glossy-samples", metavar="N", blender="Glossy Samples", soft_max=64),
     Setting("hide_emitters", "bool", False, "Hide emitters (and the environment) seen directly by the camera.",
             cli="--hide-emitters", blender="Hide Emitters"),
     Setting("min_weight", "float", 0.0, "Adaptive tree depth: rays whose throughput is at most this are not traced.",
@@ -265,7 +275,9 @@ SETTINGS: tuple[Setting, ...] = (
     Setting("aovs", "list", (), "Extra channels after R, G, B (and A).",
             "Any of `depth` (camera-to-first-hit distance along the eye ray, 0 on a miss), `normal` "
             "(world-space shading normal), `albedo` (diffuse reflectance), `rays` (rays cast for the "
-            "pixel, all samples and shadow rays included).",
+            "pixel, all samples and shadow rays included), `position` (world-space first hit), `uv` "
+            "(the hit's u, v and 1; 0 on a miss), `emission` (radiance emitted by the surface seen), "
+            "`shape_index` (1 + the place in the scene's shapes of the shape or instance seen, 0 on a miss).",
             choices=AOVS, cli="--aov", metavar="LIST", item="AOV", blender_from="the view layer's passes"),
     Setting("aa", "choice", "sampler", "Antialiasing: where the samples of a pixel go.",
             "`sampler`: the scene's sampler, `spp` samples, the film's filter; `grid`: `aa_grid`² samples "
@@ -288,6 +300,10 @@ SETTINGS: tuple[Setting, ...] = (
             "split, sampler mode seeds each pass anew (statistically the same image).",
             minimum=0.0, above=True, cli="--memory-budget", metavar="SIZE", parse_text=parse_size_mb,
             blender="Memory Budget", soft_max=16384.0),
+    Setting("time_samples", "int", 8, "Motion blur: time strata of the shutter interval in a scene that moves.",
+            "Each stratum is one state of the moving shapes (at its midpoint), traced with its share of "
+            "every pixel's samples; 1 renders the mid-shutter state. A scene that does not move ignores it.",
+            minimum=1, maximum=1024, cli="--time-samples", metavar="N", blender="Time Samples", soft_max=64),
 )
 
 BY_NAME: dict[str, Setting] = {s.name: s for s in SETTINGS}

@@ -12,15 +12,20 @@ that a Blender light renders as bright as in Cycles (see :mod:`.light`).
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass, field
 
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdRender
 
 from .. import schema
-from . import camera, light, material, mesh, world
+from . import camera, light, material, mesh, points, world
 from .names import NameTable
 
 MESH_TYPES = {"MESH", "CURVE", "CURVES_LEGACY", "SURFACE", "META", "FONT"}
+SKIPPED_TYPES = {"VOLUME": "volumes"}
+WRITTEN_TYPES = {*MESH_TYPES, "LIGHT", "POINTCLOUD", "CURVES", *SKIPPED_TYPES}  # SKIPPED_TYPES: only noted
+RAY_VISIBILITY = ("camera", "shadow", "glossy", "transmission")
+OBJECT_NAME = "userProperties:blender:object_name"  # as Blender's own exporter writes it
 
 
 @dataclass
@@ -37,6 +42,17 @@ class Summary:
     crop: tuple[int, int, int, int] | None = None  # x, y (from the top), width, height in pixels
     meters_per_unit: float = 1.0
     warnings: list[str] = field(default_factory=list)
+
+
+STAGE_FILE = "scene.usdc"  # the engine's stage: binary, 5x smaller and faster to write and read than text
+
+
+def temporary_folder() -> str:
+    """A new folder for the engine's stage inside Blender's temporary folder (``bpy.app.tempdir``,
+    which Blender empties on exit); the caller removes it after loading."""
+    import bpy
+
+    return tempfile.mkdtemp(prefix="whitted-", dir=bpy.app.tempdir or None)
 
 
 def render_size(render) -> tuple[int, int]:
@@ -58,29 +74,42 @@ def border_window(render, size: tuple[int, int]) -> tuple[int, int, int, int] | 
 
 
 def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = None,
-                camera_object=None, is_preview: bool = False, integrator: dict | None = None) -> Summary:
-    """Write the evaluated scene of ``depsgraph`` to a USD file at ``path``.
+                camera_object=None, is_preview: bool = False, integrator: dict | None = None,
+                should_stop=None) -> Summary:
+    """Write the evaluated scene of ``depsgraph`` to a USD file at ``path`` (binary for a ``.usdc``
+    or ``.usd`` path, text for ``.usda``).
 
     ``resolution`` defaults to the scene's render size; ``camera_object`` to the scene camera;
     ``integrator`` (default: the scene's Whitted settings) goes on the ``UsdRender.Settings``
     prim as ``whitted:*`` attributes, so that ``whitted render FILE`` renders what the engine does.
+    ``should_stop()`` (the engine's ``test_break``) is asked between objects: True raises
+    :class:`~blender_addon.pipeline.Cancelled` and nothing is saved.
     """
     scene = depsgraph.scene
     if integrator is None and getattr(scene, "whitted", None) is not None:
         integrator = usd_settings(scene.whitted)
     attributes = _integrator_attributes(integrator or {})  # a bad setting fails before anything is written
-    stage = Usd.Stage.CreateNew(str(path))
-    summary = write_to_stage(depsgraph, stage, resolution=resolution or render_size(scene.render),
-                             camera_object=camera_object or scene.camera, is_preview=is_preview)
+    camera.check_supported(camera_object or scene.camera)  # an unsupported camera fails before any work
+    layer = Sdf.Layer.CreateNew(str(path))
+    stage = Usd.Stage.Open(layer)
+    summary, instances = _write_scene(depsgraph, stage, resolution=resolution or render_size(scene.render),
+                                      camera_object=camera_object or scene.camera, is_preview=is_preview,
+                                      should_stop=should_stop)
     prim = stage.GetPrimAtPath("/Render/settings")
     for name, vtype, value in attributes:
         prim.CreateAttribute(name, vtype).Set(value)
-    stage.GetRootLayer().Save()
+    del stage, prim  # the instances go straight into the layer, with no stage to recompose
+    _write_instances(layer, instances)
+    layer.Save()
     summary.path = str(path)
     return summary
 
 
-def write_to_stage(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_preview=False) -> Summary:
+def _write_scene(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_preview=False,
+                 should_stop=None) -> tuple[Summary, list[tuple]]:
+    """Write the evaluated scene into ``stage`` (see :func:`write_stage`), all but the instances,
+    which it returns for :func:`_write_instances`. The summary's ``warnings`` are the export's
+    notes, one per object or material and kind of approximation."""
     scene = depsgraph.scene
     mpu = float(scene.unit_settings.scale_length) or 1.0
     summary = Summary(resolution=tuple(resolution), meters_per_unit=mpu)
@@ -92,54 +121,22 @@ def write_to_stage(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is
     stage.SetMetadata("comment", "Written by the Whitted render add-on for Blender")
     names = NameTable()
     materials = material.MaterialWriter(stage, "/root/_materials", names)
-    protos = Sdf.Path("/root/_prototypes")
+    writer = _ObjectWriter(stage, depsgraph, names, materials, summary, mpu)
 
     # Blender hands out temporary objects for instances, valid only while the iterator is on them:
     # so count first (which geometry is drawn more than once becomes an instanced prototype), then
     # write during a second iteration.
-    uses: dict[tuple, int] = {}
     for inst in depsgraph.object_instances:
         obj = inst.object
-        if obj.type in MESH_TYPES and _visible(inst, obj):
+        if obj.type in MESH_TYPES and _visible(inst, obj, summary.warnings):
             key = mesh.geometry_key(obj)
-            uses[key] = uses.get(key, 0) + 1
-
-    written: dict[tuple, Sdf.Path | None] = {}
-    light_scale = mpu * mpu  # Cycles' light falloff is in scene units; USD's in metres
+            writer.uses[key] = writer.uses.get(key, 0) + 1
     for inst in depsgraph.object_instances:
-        obj = inst.object
-        if not (obj.type in MESH_TYPES or obj.type == "LIGHT") or not _visible(inst, obj):
-            continue
-        matrix = inst.matrix_world
-        base = names.unique(f"/root/{names.clean(obj.name)}")
-        if obj.type == "LIGHT":
-            if light.write(stage, base, obj, matrix, light_scale, summary.warnings):
-                summary.lights += 1
-            continue
-        key = mesh.geometry_key(obj)
-        if uses[key] > 1:
-            if key not in written:
-                if not stage.GetPrimAtPath(protos):
-                    stage.CreateClassPrim(protos)
-                proto_path = names.unique(f"{protos}/{names.clean(obj.name)}")
-                ok = mesh.write(stage, proto_path, obj, depsgraph, materials, summary.warnings)
-                written[key] = Sdf.Path(proto_path) if ok else None
-                summary.meshes += bool(ok)
-            if written[key] is None:
-                continue
-            xf = UsdGeom.Xform.Define(stage, base)
-            _set_matrix(xf, matrix)
-            xf.GetPrim().GetReferences().AddInternalReference(written[key])
-            xf.GetPrim().SetInstanceable(True)
-            summary.instances += 1
-        else:
-            xf = UsdGeom.Xform.Define(stage, base)
-            _set_matrix(xf, matrix)
-            if mesh.write(stage, f"{base}/mesh", obj, depsgraph, materials, summary.warnings):
-                summary.meshes += 1
-        original = obj.original if obj.original is not None else obj
-        xf.GetPrim().CreateAttribute("userProperties:blender:object_name",
-                                     Sdf.ValueTypeNames.String).Set(original.name)
+        if should_stop is not None and should_stop():
+            from ..pipeline import Cancelled
+
+            raise Cancelled()
+        writer.write(inst)
 
     if camera_object is not None:
         cam_eval = camera_object.evaluated_get(depsgraph)
@@ -148,8 +145,94 @@ def write_to_stage(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is
         summary.warnings.append("the scene has no camera")
     world.write(stage, "/root/world", scene.world, summary.warnings)
     summary.materials = materials.count
+    summary.warnings = list(dict.fromkeys(summary.warnings + materials.notes))  # each note once
     _write_render_settings(stage, summary)
-    return summary
+    return summary, writer.instances
+
+
+def _write_instances(layer: Sdf.Layer, instances: list[tuple]) -> None:
+    """The instances (path, prototype, matrix, object name), written straight into ``layer`` in
+    one change block, with no stage open on it: through the Usd API every new instanceable prim
+    recomposes the stage's instancing (10,000 instances: 79 s of CPU; so: 1 s)."""
+    with Sdf.ChangeBlock():
+        for path, proto, matrix, name in instances:
+            prim = Sdf.CreatePrimInLayer(layer, path)
+            prim.specifier, prim.typeName, prim.instanceable = Sdf.SpecifierDef, "Xform", True
+            prim.referenceList.Prepend(Sdf.Reference(primPath=proto))
+            Sdf.AttributeSpec(prim, "xformOp:transform", Sdf.ValueTypeNames.Matrix4d).default = matrix
+            Sdf.AttributeSpec(prim, "xformOpOrder", Sdf.ValueTypeNames.TokenArray,
+                              Sdf.VariabilityUniform).default = ["xformOp:transform"]
+            Sdf.AttributeSpec(prim, OBJECT_NAME, Sdf.ValueTypeNames.String).default = name
+
+
+class _ObjectWriter:
+    """Writes one depsgraph instance at a time: a light, a mesh, or an instance of a prototype
+    (geometry drawn more than once: an Xform holding the mesh, under the ``/root/_prototypes``
+    class, referenced by instanceable Xforms that carry each copy's transform)."""
+
+    PROTOTYPES = "/root/_prototypes"
+
+    def __init__(self, stage, depsgraph, names, materials, summary: Summary, mpu: float):
+        self.stage, self.depsgraph, self.names = stage, depsgraph, names
+        self.materials, self.summary = materials, summary
+        self.light_scale = mpu * mpu  # Cycles' light falloff is in scene units; USD's in metres
+        self.uses: dict[tuple, int] = {}
+        self.written: dict[tuple, Sdf.Path | None] = {}
+        self.instances: list[tuple] = []  # (path, prototype, matrix, object name): see _write_instances
+
+    def write(self, inst) -> None:
+        obj, summary = inst.object, self.summary
+        if obj.type not in WRITTEN_TYPES or not _visible(inst, obj, summary.warnings):
+            return
+        if obj.type in SKIPPED_TYPES:
+            summary.warnings.append(f"object '{_name(obj)}': {SKIPPED_TYPES[obj.type]} are not rendered; skipped")
+            return
+        matrix = inst.matrix_world
+        base = self.names.unique(f"/root/{self.names.clean(obj.name)}")
+        if obj.type == "LIGHT":
+            if light.write(self.stage, base, obj, matrix, self.light_scale, summary.warnings):
+                summary.lights += 1
+            return
+        if obj.type in ("POINTCLOUD", "CURVES"):
+            xf = UsdGeom.Xform.Define(self.stage, base)
+            _set_matrix(xf, matrix)
+            if obj.type == "POINTCLOUD":
+                summary.meshes += points.write(self.stage, f"{base}/points", obj, self.materials)
+                return
+            summary.meshes += points.write_curves(self.stage, f"{base}/curves", obj, self.materials, summary.warnings)
+            shape = getattr(getattr(self.depsgraph.scene, "cycles_curves", None), "shape", "THICK")
+            if shape != "THICK":
+                summary.warnings.append(f"object '{_name(obj)}': hair curves render as round tubes (Cycles' 3D "
+                                        f"curves), not as {shape.lower()}")
+            return
+        _note_particles(obj, summary.warnings)
+        key = mesh.geometry_key(obj)
+        if self.uses.get(key, 0) > 1:
+            proto = self._prototype(key, obj)
+            if proto is not None:
+                self.instances.append((base, proto, camera.gf_matrix(matrix), _name(obj)))
+                summary.instances += 1
+            return
+        xf = UsdGeom.Xform.Define(self.stage, base)
+        _set_matrix(xf, matrix)
+        if mesh.write(self.stage, f"{base}/mesh", obj, self.depsgraph, self.materials, summary.warnings):
+            summary.meshes += 1
+        xf.GetPrim().CreateAttribute(OBJECT_NAME, Sdf.ValueTypeNames.String).Set(_name(obj))
+
+    def _prototype(self, key: tuple, obj) -> Sdf.Path | None:
+        """The prototype of ``key`` (written on first use): an Xform holding the mesh, so that the
+        instance's own Xform type does not override the Mesh's; None when it has no faces."""
+        if key not in self.written:
+            if not self.stage.GetPrimAtPath(self.PROTOTYPES):
+                self.stage.CreateClassPrim(self.PROTOTYPES)
+            path = self.names.unique(f"{self.PROTOTYPES}/{self.names.clean(_name(obj))}")
+            UsdGeom.Xform.Define(self.stage, path)
+            ok = mesh.write(self.stage, f"{path}/mesh", obj, self.depsgraph, self.materials, self.summary.warnings)
+            if not ok:
+                self.stage.RemovePrim(path)
+            self.written[key] = Sdf.Path(path) if ok else None
+            self.summary.meshes += bool(ok)
+        return self.written[key]
 
 
 def integrator_values(settings, is_preview: bool = False) -> dict:
@@ -211,14 +294,41 @@ def _integrator_attributes(integrator: dict) -> list[tuple[str, Sdf.ValueTypeNam
     return out
 
 
-def _visible(inst, obj) -> bool:
-    """The view layer's visibility has been applied by the depsgraph; honour the per-object switches."""
+def _name(obj) -> str:
+    """The Blender object's unique name (``name_full``: library objects carry their library's)."""
     original = obj.original if obj.original is not None else obj
-    if getattr(original, "hide_render", False):
+    return original.name_full
+
+
+def _visible(inst, obj, warnings: list[str]) -> bool:
+    """The view layer's visibility has been applied by the depsgraph; honour the per-object switches.
+
+    Whitted's rays have no per-object visibility: an object hidden from the camera is left out (of
+    shadows and reflections too), and the other ray visibility switches and holdout are noted."""
+    original = obj.original if obj.original is not None else obj
+    if getattr(original, "hide_render", False) or not inst.show_self:
         return False
-    if inst.is_instance and not inst.show_self:
+    if obj.type == "LIGHT":
+        return True
+    flags = {f: bool(getattr(obj, f"visible_{f}", True)) for f in RAY_VISIBILITY}
+    if not flags["camera"]:
+        if any(flags.values()):
+            warnings.append(f"object '{_name(obj)}': hidden from the camera, so left out of shadows and "
+                            "reflections too (Whitted has no per-ray visibility)")
         return False
-    return getattr(obj, "visible_camera", True) or obj.type == "LIGHT"
+    off = [f for f, on in flags.items() if not on]
+    if off:
+        warnings.append(f"object '{_name(obj)}': {', '.join(off)} visibility off is ignored "
+                        "(Whitted has no per-ray visibility)")
+    if getattr(obj, "is_holdout", False):
+        warnings.append(f"object '{_name(obj)}': holdout is ignored; it renders as a surface")
+    return True
+
+
+def _note_particles(obj, warnings: list[str]) -> None:
+    for ps in getattr(obj, "particle_systems", ()):
+        if ps.settings.type == "HAIR" and ps.settings.render_type == "PATH":
+            warnings.append(f"object '{_name(obj)}': hair particles '{ps.name}' are not rendered; skipped")
 
 
 def _set_matrix(xformable: UsdGeom.Xformable, matrix) -> None:
@@ -237,3 +347,5 @@ def _write_render_settings(stage: Usd.Stage, summary: Summary) -> None:
         x, y, cw, ch = summary.crop
         # dataWindowNDC is (xmin, ymin, xmax, ymax) with the origin at the bottom left.
         settings.CreateDataWindowNDCAttr().Set(Gf.Vec4f(x / w, 1 - (y + ch) / h, (x + cw) / w, 1 - y / h))
+    # Blender renders only the lights it has: the reader must not add its default dome.
+    settings.GetPrim().CreateAttribute("whitted:defaultLight", Sdf.ValueTypeNames.Bool).Set(False)

@@ -5,11 +5,32 @@ USD's focal length and apertures are in tenths of a scene unit (docs/usd.md, 'Ca
 those of the frame actually rendered: Blender fits its sensor width to the larger side of the frame
 (``AUTO``) or to the side the camera names, and its shift is a fraction of that side. Scale is taken out of
 the transform (USD cameras and Mitsuba sensors take none).
+
+An equirectangular panorama has no USD projection: it is written as a perspective camera (for any
+other reader) with ``whitted:projection = "equirectangular"`` and its longitude and latitude ranges
+in degrees (``whitted:longitudeRange``, ``whitted:latitudeRange``), which the reader renders with
+the project's ``equirectangular`` sensor. Other panoramas are refused before anything is written.
 """
 
 from __future__ import annotations
 
-from pxr import Gf, UsdGeom
+import math
+
+from pxr import Gf, Sdf, UsdGeom
+
+
+class UnsupportedCamera(RuntimeError):
+    """The camera cannot be rendered: the message names it and says what to change."""
+
+
+def check_supported(cam_obj) -> None:
+    """Raise :class:`UnsupportedCamera` for a panorama other than equirectangular."""
+    cam = getattr(cam_obj, "data", None)
+    if cam is None or getattr(cam, "type", None) != "PANO" or cam.panorama_type == "EQUIRECTANGULAR":
+        return
+    kind = cam.bl_rna.properties["panorama_type"].enum_items[cam.panorama_type].name
+    raise UnsupportedCamera(f"camera '{cam_obj.name}': the {kind} panorama is not supported "
+                            "(use Equirectangular, Perspective or Orthographic)")
 
 
 def gf_matrix(m) -> Gf.Matrix4d:
@@ -45,6 +66,10 @@ def write(stage, path: str, cam_obj, render, resolution, meters_per_unit: float 
     usd_cam = UsdGeom.Camera.Define(stage, path)
     usd_cam.AddTransformOp().Set(gf_matrix(without_scale(cam_obj.matrix_world)))
     h_ap, v_ap, fitted = frame_apertures(cam, render, resolution)
+    if cam.type == "PANO":
+        _write_equirectangular(usd_cam, cam)
+        usd_cam.CreateClippingRangeAttr(Gf.Vec2f(float(cam.clip_start), float(cam.clip_end)))
+        return path
     if cam.type == "ORTHO":
         usd_cam.CreateProjectionAttr(UsdGeom.Tokens.orthographic)
         k = 10.0  # scene units to tenths of a scene unit
@@ -61,3 +86,18 @@ def write(stage, path: str, cam_obj, render, resolution, meters_per_unit: float 
     usd_cam.CreateVerticalApertureOffsetAttr(float(cam.shift_y * fitted) * k)
     usd_cam.CreateClippingRangeAttr(Gf.Vec2f(float(cam.clip_start), float(cam.clip_end)))
     return path
+
+
+def _write_equirectangular(usd_cam: UsdGeom.Camera, cam) -> None:
+    """The panorama's ranges; a perspective camera of the same horizontal view for other readers."""
+    usd_cam.CreateProjectionAttr(UsdGeom.Tokens.perspective)
+    prim = usd_cam.GetPrim()
+    prim.CreateAttribute("whitted:projection", Sdf.ValueTypeNames.Token).Set("equirectangular")
+    lon = (math.degrees(cam.longitude_min), math.degrees(cam.longitude_max))
+    lat = (math.degrees(cam.latitude_min), math.degrees(cam.latitude_max))
+    prim.CreateAttribute("whitted:longitudeRange", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(*lon))
+    prim.CreateAttribute("whitted:latitudeRange", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(*lat))
+    half = math.radians(min(abs(lon[1] - lon[0]), 170.0)) / 2  # what a perspective camera can show of it
+    usd_cam.CreateFocalLengthAttr(1.0)
+    usd_cam.CreateHorizontalApertureAttr(2.0 * math.tan(half))
+    usd_cam.CreateVerticalApertureAttr(2.0 * math.tan(half) * abs(lat[1] - lat[0]) / max(abs(lon[1] - lon[0]), 1e-6))

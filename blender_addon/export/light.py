@@ -9,7 +9,9 @@ Blender    Cycles                                 written
 =========  =====================================  ==================================================
 point      intensity P / (4 pi) W/sr              SphereLight, normalize, intensity P / pi (flux P;
                                                   as a point: radiant intensity intensity / 4)
-spot       the point light's, inside the cone     the same, with ShapingAPI cone angle = spot size / 2
+spot       the point light's, inside the cone     the same, with ShapingAPI cone angle = spot size / 2,
+                                                  softness giving the beam width of
+                                                  :func:`spot_beam_width`
 sun        irradiance E                           DistantLight, normalize, intensity E
 area       radiance P / (pi A)                    RectLight or DiskLight, normalize, intensity P / pi,
                                                   world-space size (object scale baked in)
@@ -48,6 +50,25 @@ def _common(light: UsdLux.BoundableLightBase | UsdLux.NonboundableLightBase, dat
         UsdLux.ShadowAPI.Apply(light.GetPrim()).CreateShadowEnableAttr(False)
 
 
+def spot_beam_width(half: float, blend: float) -> float:
+    """Mitsuba's ``beam_width`` (radians) for a Cycles spot of half angle ``half`` and ``blend``.
+
+    Cycles fades its spot with ``smoothstep((cos t - cos h) / ((1 - cos h) blend))``; Mitsuba's
+    ``spot`` fades linearly in angle from ``beam_width`` to ``cutoff_angle = h``. The two profiles
+    cannot match pointwise; the beam width chosen makes them emit the same power:
+    ``1 + (sin b - sin h) / (h - b) = (1 - cos h)(1 - blend / 2)`` (both sides are the integral of
+    the profile over the cosine), solved by bisection (the left side grows with ``b``)."""
+    if blend <= 0 or half <= 0:
+        return half
+    target = (1 - math.cos(half)) * (1 - blend / 2)
+    lo, hi = 0.0, half
+    for _ in range(60):
+        b = (lo + hi) / 2
+        power = 1 + (math.sin(b) - math.sin(half)) / (half - b)
+        lo, hi = (b, hi) if power < target else (lo, b)
+    return (lo + hi) / 2
+
+
 def write(stage, path: str, obj, matrix, light_scale: float, warnings: list[str]) -> bool:
     """Write the light object ``obj`` at world matrix ``matrix``; False when it emits nothing."""
     data = obj.data
@@ -65,8 +86,15 @@ def write(stage, path: str, obj, matrix, light_scale: float, warnings: list[str]
         _common(light, data, watts / math.pi * light_scale, True)
         if data.type == "SPOT":
             shaping = UsdLux.ShapingAPI.Apply(light.GetPrim())
-            shaping.CreateShapingConeAngleAttr(math.degrees(float(data.spot_size)) / 2)
-            shaping.CreateShapingConeSoftnessAttr(float(data.spot_blend))
+            half = float(data.spot_size) / 2
+            shaping.CreateShapingConeAngleAttr(math.degrees(half))
+            blend = min(max(float(data.spot_blend), 0.0), 1.0)
+            beam = spot_beam_width(half, blend)
+            shaping.CreateShapingConeSoftnessAttr(1.0 - beam / half if half > 0 else 0.0)
+            if blend > 0:
+                warnings.append(f"light '{obj.name}': spot blend {blend:g} (a smooth edge) is written as a "
+                                f"linear edge from {math.degrees(beam):.1f} to {math.degrees(half):.1f} degrees "
+                                "that emits the same power")
     elif data.type == "SUN":
         light = UsdLux.DistantLight.Define(stage, lpath)
         light.CreateAngleAttr(math.degrees(float(data.angle)))

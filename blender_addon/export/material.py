@@ -121,6 +121,10 @@ class _Inputs:
                 import bpy
 
                 img = src.image
+                vector = _source(src.inputs["Vector"])
+                if vector is not None:
+                    self.params.notes.append(f"'{src.name}': the {vector.bl_label} node on its Vector input is "
+                                             "ignored (the render UV map is used)")
                 self.params.texture = bpy.path.abspath(img.filepath, library=img.library)
                 self.params.texture_raw = img.colorspace_settings.name in ("Non-Color", "Raw")
                 return (1.0, 1.0, 1.0)
@@ -151,6 +155,10 @@ def derive(mat) -> WhittedParams:
         return _override(mat, p)
     get = _Inputs(node, p)
     kind = node.type
+    normal = node.inputs.get("Normal")
+    bump = _source(normal) if normal is not None else None
+    if bump is not None:
+        p.notes.append(f"'{node.name}': the {bump.bl_label} node on its Normal input is ignored")
     if kind == "BSDF_PRINCIPLED":
         base = get.colour("Base Color", texture=True)
         m = min(max(get.value("Metallic"), 0.0), 1.0)

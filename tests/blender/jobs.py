@@ -428,13 +428,11 @@ def lifecycle() -> dict:
     before = {"engine": "WHITTED" in _engines(),
               "scene_props": hasattr(bpy.types.Scene, "whitted"),
               "material_props": hasattr(bpy.types.Material, "whitted"),
-              "light_panel": "WHITTED" in bpy.types.DATA_PT_light.COMPAT_ENGINES,
               "lens_panel": "WHITTED" in bpy.types.DATA_PT_lens.COMPAT_ENGINES,
               "export_menu": "whitted.export_usd" in _menu_ops()}
     addon_utils.disable(ADDON, default_set=True)
     after = {"engine": "WHITTED" in _engines(), "scene_props": hasattr(bpy.types.Scene, "whitted"),
              "material_props": hasattr(bpy.types.Material, "whitted"),
-             "light_panel": "WHITTED" in bpy.types.DATA_PT_light.COMPAT_ENGINES,
              "lens_panel": "WHITTED" in bpy.types.DATA_PT_lens.COMPAT_ENGINES,
              "export_menu": "whitted.export_usd" in _menu_ops()}
     addon_utils.enable(ADDON, default_set=True)

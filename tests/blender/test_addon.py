@@ -45,7 +45,7 @@ def test_build_makes_a_linux_x64_zip_with_the_wheels(addon_zip):
 def test_installed_extension_registers_and_uses_its_own_wheels(main_job):
     assert "/extensions/.local/lib/python3.11/site-packages/whitted_plugin/" in main_job["whitted_plugin"]
     enabled = main_job["lifecycle"]["enabled"]
-    assert all(enabled[k] for k in ("scene_props", "material_props", "light_panel", "lens_panel", "export_menu"))
+    assert all(enabled[k] for k in ("scene_props", "material_props", "lens_panel", "export_menu"))
 
 
 def test_disabling_unregisters_cleanly_and_enabling_again_works(main_job):

@@ -243,11 +243,11 @@ def test_area_and_environment_lights_match_bsdf_sampling_in_the_mean(emitter, tm
     }
     light = {"light": lights[emitter]}
     plane = {"type": "diffuse", "reflectance": 0.7}
-    samples = 1024 if emitter == "timed_sunsky" else 64  # a dim sky: more strata for 1.5 %
-    ours = render_rgb(ortho_plane_scene({"type": "whitted", "area_samples": samples}, plane, light, res=16), 1)
-    bsdf_sampling = {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1}
     symbolic = emitter != "timed_sunsky"
+    samples, res = (64, 16) if symbolic else (1024, 8)  # a dim sky: more strata for 1.5 %; its eval is slow
+    ours = render_rgb(ortho_plane_scene({"type": "whitted", "area_samples": samples}, plane, light, res=res), 1)
+    bsdf_sampling = {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1}
     with dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, symbolic), dr.scoped_set_flag(dr.JitFlag.SymbolicLoops, symbolic):
-        ref = render_rgb(ortho_plane_scene(bsdf_sampling, plane, light, res=16), 2048 if symbolic else 1024)
+        ref = render_rgb(ortho_plane_scene(bsdf_sampling, plane, light, res=res), 2048 if symbolic else 1024)
     assert ref.mean() > 1e-3
     assert abs(ours.mean() - ref.mean()) / ref.mean() < 1.5e-2

@@ -81,7 +81,7 @@ def Material "m"
     assert ws[0].prim == "/m/tex" and "no_such_texture.png" in ws[0].message
     from whitted_plugin.usd.specs import TextureSpec
 
-    texture = usd.read(path).materials["/m"].bsdf["diffuse_reflectance"]
+    texture = usd.read(path).materials["/m"].textures()[0]
     assert isinstance(texture, TextureSpec) and texture.image.source[1] is None  # no file: the fallback
     assert np.allclose(texture.image.pixels.reshape(-1), [0.1, 0.7, 0.2])  # the fallback colour
 
@@ -123,7 +123,7 @@ def test_unknown_camera(write_usda):
 
 def test_unsupported_prims_warn_once_and_the_rest_renders(write_usda):
     body = LAMP + """
-def BasisCurves "hair"
+def NurbsCurves "hair"
 {
     int[] curveVertexCounts = [2]
     point3f[] points = [(0, 0, 0), (0, 1, 0)]
@@ -143,7 +143,8 @@ def Cube "box" (prepend apiSchemas = ["MaterialBindingAPI"])
 """
     spec = usd.read(write_usda("u.usda", body))
     kinds = sorted((w.kind, w.prim) for w in spec.report.warnings)
-    assert ("unsupported", "/hair") in kinds and ("unsupported", "/dust") in kinds
+    assert ("unsupported", "/hair") in kinds
+    assert "/dust (points as spheres: 1)" in spec.report.meshes  # Points render as spheres (usd/curves.py)
     assert ("material", "/mx") in kinds
     assert len(kinds) == len(set(kinds))
     assert any(m.startswith("/box") for m in spec.report.meshes)

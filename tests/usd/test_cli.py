@@ -31,7 +31,7 @@ def test_info_lists_warnings(tmp_path):
     corpus = ROOT / "tests" / "data" / "usd-corpus" / "hdmitsuba" / "test_assets" / "shapes" / "curve.usda"
     r = _whitted("info", corpus)
     assert r.returncode == 0, r.stderr
-    assert "warnings (1):" in r.stdout and "not supported" in r.stdout
+    assert "warnings (1):" in r.stdout and "not supported" in r.stdout  # a bezier BasisCurves, skipped
     assert "the stage has no camera" in r.stdout or "cameras (1)" in r.stdout
 
 
@@ -51,7 +51,8 @@ def test_render_with_camera_and_frame(tmp_path):
     corpus = ROOT / "tests" / "data" / "usd-corpus" / "openusd" / "pxr" / "usdImaging" / "usdAppUtils" / \
         "testenv" / "CameraTest" / "Cameras.usda"
     r = _whitted("info", corpus)
-    cams = [ln.strip() for ln in r.stdout.split("cameras (")[1].split("lights")[0].splitlines()[1:]]
+    lines = r.stdout.split("cameras (")[1].split("lights")[0].splitlines()[1:]
+    cams = [ln.strip().split(":")[0] for ln in lines]  # "PATH: projection, lens, shutter"
     out = tmp_path / "c.png"
     r = _whitted("render", corpus, "-o", out, "--resolution", "16x16", "--spp", "1", "-q",
                  "--camera", cams[-1], "--frame", "1")

@@ -30,9 +30,8 @@ def test_library_and_corpus_exist():
     assert len(CORPUS) >= 100
 
 
-# One render of the 400-instance scene costs 20 s or more at any resolution and spp (Mitsuba traces the
-# surface-interaction call of every instance at each intersection): it renders below with one instance
-# of each prototype, and loads in full.
+# The 400-instance scene loads in full (its small prototypes flattened, whitted_plugin/usd/flatten.py);
+# the renders below cut its point instancer to one instance of each prototype, to check each in place.
 INSTANCED = ROOT / "usd_scenes" / "instanced_spheres.usda"
 
 
@@ -48,7 +47,8 @@ def test_instanced_library_scene_loads_every_instance_and_renders_its_prototypes
 
     spec = usd.read(INSTANCED, resolution=(24, 16))
     assert not spec.report.warnings, [str(w) for w in spec.report.warnings]
-    assert len(usd.load_scene(spec).shapes()) == 400 + 6 + 1  # point instances, towers, the floor
+    # point instances (spheres made world spheres), the towers (3 spheres each, flattened), the floor
+    assert len(usd.load_scene(spec).shapes()) == 400 + 6 * 3 + 1
     # The same file with the point instancer cut to one instance of each prototype, the one nearest
     # the camera (+z) and the middle of the picture (x = 0); then without them, and without the towers.
     stage = Usd.Stage.Open(str(INSTANCED))

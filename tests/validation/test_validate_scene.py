@@ -77,19 +77,15 @@ def test_usage_errors_are_one_line(args, message):
     assert proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
 
 
-# Scenes of the library that do not pass today, each with what is wrong. instanced_spheres takes
-# more than two minutes at any size on two cores (the kernels of 400 instances compile slowly),
-# so it runs only with WHITTED_SLOW=1.
-# (area_spot_lights.usda failed here until eye rays kept the camera's far clip.)
+# Scenes of the library that do not pass today, each with what is wrong.
+# (area_spot_lights.usda failed here until eye rays kept the camera's far clip; instanced_spheres.usda
+# took minutes until the reader flattened small instanced prototypes.)
 KNOWN: dict[str, str] = {}
-SLOW = {"instanced_spheres.usda"}
 LIBRARY_SCENES = sorted(p.name for p in LIBRARY.iterdir() if p.suffix in (".usda", ".xml"))
 
 
 @pytest.mark.parametrize("name", LIBRARY_SCENES)
 def test_every_library_scene_passes(name):
-    if name in SLOW and not os.environ.get("WHITTED_SLOW"):
-        pytest.skip("slow (minutes): set WHITTED_SLOW=1")
     run = scene_check.run(LIBRARY / name, (16, 12), 512)
     bad = [(m.name, m.value, m.tolerance_text()) for m in run.outcome.metrics if not m.passed] if run.outcome else \
         run.reason
@@ -103,17 +99,22 @@ def test_every_library_scene_passes(name):
 def test_the_readme_plugin_table_is_what_every_plugin_renders(tmp_path):
     """Every row of the README's plugin table, re-run: each Mitsuba plugin's tiny XML scene checked
     by ``whitted validate`` against path with Whitted's transport (about 20 s warm), and no plugin
-    that renders differently without a note saying why."""
+    that renders differently unless its reference is known to be too noisy (with the evidence)."""
     readme = (ROOT / "README.md").read_text()
     out = tmp_path / "table.md"
     proc = subprocess.run([sys.executable, "scripts/plugin_table.py", "--output", str(out)],
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     rows = out.read_text().strip().splitlines()
-    assert not [r for r in rows if "| differs |" in r]
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from plugin_table import NOISY_REFERENCE
+
+    differs = {r.split("`")[1] for r in rows if "| differs |" in r}
+    assert differs <= set(NOISY_REFERENCE), differs - set(NOISY_REFERENCE)
     assert rows[0] in readme and rows[-1] in readme
     documented = readme[readme.index(rows[0]):readme.index(rows[-1])].strip().splitlines()
-    assert documented == rows[:-1], "README.md's plugin table is stale: run scripts/plugin_table.py"
+    generated = "\n".join(rows[:-1]).strip().splitlines()
+    assert documented == generated, "README.md's plugin table is stale: run scripts/plugin_table.py"
 
 
 # The third-party corpus (109 files) takes about 3.5 minutes at 16x12: opt in with WHITTED_CORPUS=1.

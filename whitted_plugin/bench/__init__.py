@@ -10,6 +10,9 @@ One module per measured item of the benchmark (issue 4):
 5. :mod:`.adaptive`: adaptive supersampling against a 4x4 grid;
 6. :mod:`.memory`: peak resident memory of a large render.
 
+:mod:`.lens_time` (full mode only): depth of field and motion blur against ``path`` at equal time, and
+the cost of a time stratum.
+
 :mod:`.runner` runs them all, :mod:`.report` prints the table and judges the targets,
 :mod:`.plots` draws items 4 and 5.
 """

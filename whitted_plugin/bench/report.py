@@ -150,6 +150,60 @@ def table(r: dict) -> str:
                                                        if m["is_target_render"] else None)
         + ("" if m["is_target_render"] else " (quick mode measures a smaller render)"))
 
+    pi = r.get("instancers")
+    if pi:
+        w, h = pi["resolution"]
+        head(f"7. point instancers of a {pi['prototype']} prototype, USD file to first image at {w}x{h}, "
+             f"{pi['spp']} spp")
+        for x in pi["rows"]:
+            verdict = "" if x["target_s"] is None else (
+                f" (target < {x['target_s']:.0f} s, < {pi['target_gib']:.0f} GB: {_verdict(x['meets_target'])})")
+            row(f"{x['count']:,} points, {x['representation']}",
+                f"{x['seconds']:.2f} s = read {x['read_s']:.2f} + build {x['build_s']:.2f} + load {x['load_s']:.2f} + "
+                f"render {x['first_render_s']:.2f} (warm {x['warm_render_s']:.2f}); {x['shapes']} Mitsuba "
+                f"shape{'' if x['shapes'] == 1 else 's'}; "
+                f"peak RSS {x['peak_rss_mib']:.0f} MiB" + verdict)
+        if pi["slope_time_vs_count"] is not None:
+            row("  time vs points, flattened (log-log slope)", f"{pi['slope_time_vs_count']:.2f}")
+
+    d = r.get("distributed")
+    if d:
+        w, h = d["resolution"]
+        head(f"8. a {d['frames']}-frame animation at {w}x{h} ({d['aa']}) on local Dask workers, one task per frame")
+        for n, x in d["runs"].items():
+            row(f"{n} worker{'s' if n != '1' else ''}", f"{x['seconds']:.2f} s, {x['frames_per_s']:.1f} frames/s, "
+                                                        f"{x['render_s_per_frame']:.3f} s rendering a frame")
+        row("  speed-up of 2 workers against 1", f"x{d['speedup_2_vs_1']:.2f}")
+        row("  per task: scheduler round trip; scene load on a warm worker",
+            f"{1000 * d['round_trip_s']:.1f} ms; {1000 * d['scene_load_warm_s']:.0f} ms")
+
+    b = r.get("blender_export")
+    if b:
+        head("9. a heavy Blender mesh through the add-on's writer and the reader, ready to trace")
+        if "skipped" in b:
+            row("skipped", b["skipped"])
+        for fmt in ("usdc", "usda"):
+            x = b.get(fmt)
+            if x:
+                row(f"{b['triangles']:,} triangles, {fmt} ({x['file_mb']:.0f} MB)",
+                    f"export {x['export_seconds']:.2f} s + load {x['load_seconds']:.2f} s = ready in "
+                    f"{x['ready_seconds']:.2f} s; render {x['render_seconds']:.2f} s")
+
+    if r.get("lens_time"):
+        from .lens_time import table_rows
+
+        head(f"lens and time: depth of field and motion blur against path, {r['lens_time']['resolution'][0]}^2")
+        for name, value in table_rows(r["lens_time"]):
+            row(name, value)
+
+    if r.get("glossy"):
+        from .glossy import table_rows as glossy_rows
+
+        g = r["glossy"]
+        head(f"glossy rays: cost against error, and path at equal time, {g['resolution'][0]}x{g['resolution'][1]}")
+        for name, value in glossy_rows(g):
+            row(name, value)
+
     head("targets")
     for tg in r["targets"]:
         row(tg["target"], f"{tg['shown']}: {_verdict(tg['met'])}")

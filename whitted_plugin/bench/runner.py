@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import mitsuba as mi
 
-from . import adaptive, limit, memory, scaling, throughput, vs_path
+from . import adaptive, blender_export, farm, glossy, instancers, lens_time, limit, memory, scaling, throughput, vs_path
 from .common import classic_scene, machine, versions
 from .report import table, targets
 
@@ -37,18 +37,35 @@ class Config:
     latency_spp: int = 4
     adaptive_res: int = 512  # item 5
     memory: tuple[int, int, int] = memory.FULL  # item 6: width, height, spp
+    instancer_counts: list[int] = field(default_factory=list)  # item 7: PointInstancer sizes (flattened)
+    instancer_instance_counts: list[int] = field(default_factory=list)  # ... kept as Mitsuba instances
+    instancer_size: tuple[int, int, int] = (640, 480, 4)  # width, height, spp
+    farm_frames: int = 0  # item 8: frames of the animation on 1 and 2 local Dask workers (0: not run)
+    farm_res: tuple[int, int] = (128, 96)
+    blender_export: bool = False  # item 9: a 786k-triangle Blender mesh to a scene ready to trace (bpy child)
+    lens_time_res: int = 0  # depth of field and motion blur against path (0: not run)
+    lens_time_ref_spp: int = 2048
+    lens_time_spps: list[int] = field(default_factory=lambda: [1, 4, 16, 64, 256])
+    glossy_res: tuple[int, int] = (0, 0)  # glossy rays: cost against error, and against path (0: not run)
+    glossy_ref_spp: int = 4096
 
 
 FULL = Config("full", repeats=5, limit_repeats=7, throughput_res=1024, throughput_spp=4,
               path_res=256, path_spps=[1, 4, 16, 64, 256, 1024],
               resolutions=[256, 512, 1024, 2048], resolution_spp=4,
               triangles=[1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000], triangle_res=512, triangle_spp=4,
-              depths=[2, 4, 6, 8, 12, 16], depth_res=512, depth_spp=4, adaptive_res=512, memory=memory.FULL)
+              depths=[2, 4, 6, 8, 12, 16], depth_res=512, depth_spp=4, adaptive_res=512, memory=memory.FULL,
+              instancer_counts=[200, 800, 1_600, 7_000, 30_000, 100_000], instancer_instance_counts=[50, 200])
 QUICK = Config("quick", repeats=2, limit_repeats=2, throughput_res=512, throughput_spp=4,
                path_res=128, path_spps=[1, 4, 16, 64, 256],
                resolutions=[256, 512, 1024, 2048], resolution_spp=1,
                triangles=[1_000, 10_000, 100_000, 1_000_000], triangle_res=256, triangle_spp=1,
-               depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4))
+               depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4),
+               instancer_counts=[700, 7_000])
+FULL = replace(FULL, blender_export=True)  # item 9: a Blender process of its own, the full mode only
+FULL = replace(FULL, farm_frames=24)  # item 8 starts two local clusters (about a minute): the full mode only
+FULL = replace(FULL, lens_time_res=128)  # lens and time: minutes of path references, the full mode only
+FULL = replace(FULL, glossy_res=(96, 40))  # glossy rays: a minute or two at this size, the full mode only
 
 
 def _step(log, name: str, fn, *args):
@@ -92,6 +109,18 @@ def run(config: Config, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     }
     r["adaptive"] = _step(log, "5 adaptive vs grid", adaptive.measure, c.adaptive_res, c.repeats)
     r["memory"] = _step(log, "6 peak memory", memory.measure, *c.memory)
+    r["instancers"] = _step(log, "7 point instancers", instancers.measure, c.instancer_counts, *c.instancer_size,
+                            c.instancer_instance_counts)
+    if c.farm_frames:
+        r["distributed"] = _step(log, "8 distributed frames", farm.measure, c.farm_frames, c.farm_res)
+    if c.blender_export:
+        r["blender_export"] = _step(log, "9 Blender export", blender_export.measure)
+    if c.lens_time_res:
+        r["lens_time"] = _step(log, "lens and time", lens_time.measure, c.lens_time_res, c.lens_time_ref_spp,
+                               c.lens_time_spps, c.repeats)
+    if c.glossy_res[0]:
+        r["glossy"] = _step(log, "glossy rays", glossy.measure, c.glossy_res, c.glossy_ref_spp, c.repeats,
+                            [4, 16, 64], log)
     r["seconds"] = time.perf_counter() - t0
     r["targets"] = targets(r)
     return r

@@ -58,7 +58,9 @@ def info_json(spec) -> dict:
         "metersPerUnit": spec.meters_per_unit,
         "time": spec.time,
         "camera": {"prim": c.prim, "projection": c.projection, "fov": c.fov, "fov_axis": c.fov_axis,
-                   "near_clip": c.near_clip, "far_clip": c.far_clip},
+                   "near_clip": c.near_clip, "far_clip": c.far_clip, **_lens_json(c)},
+        "camera_lenses": {p: _lens_json(k) for p, k in camera_specs(spec).items()},
+        "motion": spec.motion.to_json() if spec.motion is not None else None,
         "resolution": [c.width, c.height],
         "cameras": list(spec.cameras),
         "lights": [{"id": light.name, "prim": light.prim, "kind": light.kind, "type": light.type}
@@ -86,17 +88,52 @@ def info_text(spec) -> str:
              f"{c.projection} camera, {c.width}x{c.height}, spp {spec.spp}"]
     sections = [("cameras", r.cameras), ("lights", r.lights), ("meshes", r.meshes), ("materials", r.materials),
                 ("instances", r.instances)]
+    lenses = camera_specs(spec)
     for title, items in sections:
         lines.append(f"{title} ({len(items)}):")
-        lines += [f"  {item}" for item in items]
+        lines += [f"  {item}" + (f": {_lens_text(lenses[item])}" if title == "cameras" and item in lenses else "")
+                  for item in items]
+    moving = spec.motion.prims if spec.motion is not None else []
+    lines.append(f"moving prims ({len(moving)}):")
+    lines += [f"  {p} ({', '.join(t.key.rsplit('.', 1)[1] for t in spec.motion.tracks if t.prim == p)})"
+              for p in moving]
     settings = spec.integrator
     lines.append(f"integrator settings ({len(settings)}):")
     lines += [f"  {k} = {_text(v)}" for k, v in settings.items()]
     lines.append(f"notes ({len(r.notes)}):")
     lines += [f"  {n}" for n in r.notes]
     lines.append(f"warnings ({len(r.warnings)}):")
-    lines += [f"  [{w.kind}] {w}" for w in r.warnings]
+    lines += [f"  [{g.kind}] {g}" for g in r.grouped()]  # one line per kind and text, with its prims
     return "\n".join(lines)
+
+
+def camera_specs(spec) -> dict:
+    """Each camera of the stage as the reader reads it (lens and shutter included), by prim path."""
+    from pathlib import Path
+
+    from ..usd import camera, stage
+    from ..usd.diagnostics import Report
+
+    out = {spec.camera.prim: spec.camera} if spec.camera.prim else {}
+    others = [p for p in spec.cameras if p not in out]
+    if others:
+        path = Path(spec.file)
+        usd_stage = stage.open_stage(path)
+        ctx = stage.make_context(path, usd_stage, spec.time, Report(spec.file))  # its warnings: already listed
+        for p in others:
+            out[p] = camera.camera_spec(ctx, usd_stage.GetPrimAtPath(p), spec.camera.resolution)
+    return out
+
+
+def _lens_json(c) -> dict:
+    return {"aperture_radius": c.aperture_radius, "focus_distance": c.focus_distance, "shutter": list(c.shutter)}
+
+
+def _lens_text(c) -> str:
+    lens = (f"thin lens, aperture radius {c.aperture_radius:g} m, focus {c.focus_distance:g} m"
+            if c.aperture_radius > 0 else "pinhole")
+    t0, t1 = c.shutter
+    return f"{c.projection}, {lens}, " + (f"shutter {t0:g} .. {t1:g}" if t1 > t0 else "shutter instant")
 
 
 def _text(v) -> str:

@@ -58,10 +58,27 @@ def add_parser(sub) -> None:
     p.add_argument("--camera", metavar="PRIM_PATH", help="USD camera prim to render through")
     p.add_argument("--frame", type=float, help="USD time code to render")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+    farm = p.add_argument_group("many frames and many machines (Dask; see docs/distributed.md)")
+    farm.add_argument("--frames", metavar="RANGE",
+                      help="USD time codes to render, one task each: 1-240, 1-240:2, 1,5,9 (the output name "
+                           "takes the frame number where it has '#': frame_####.exr)")
+    farm.add_argument("--tiles", type=_positive, metavar="N",
+                      help="split each frame into N bands of rows rendered as separate tasks and assembled "
+                           "(grid, jitter, adaptive: the same image bit for bit)")
+    farm.add_argument("--scheduler", metavar="ADDRESS",
+                      help="send the tasks to a running Dask scheduler, e.g. tcp://10.0.0.1:8786")
+    farm.add_argument("--workers", type=_positive, metavar="N",
+                      help="start a local cluster of N worker processes (the default: one per core)")
+    farm.add_argument("--resume", action="store_true",
+                      help="skip frames the manifest of an earlier run of the same job lists as done")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..distributed import command
+
+    if command.wanted(args):
+        return command.run(args)
     # Validate everything cheap before loading Mitsuba and the scene.
     from ..imageio import check_output_path, write_image
     try:

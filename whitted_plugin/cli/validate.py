@@ -38,6 +38,10 @@ def add_parser(sub) -> None:
     p.add_argument("--list", action="store_true", help="list the cases and exit")
     p.add_argument("--variant", help="Mitsuba variant, e.g. llvm_ad_rgb or cuda_ad_rgb (default: best available)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only the verdict")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the suite's cases in parallel on a running Dask scheduler (same report)")
+    p.add_argument("--workers", type=_positive, metavar="N",
+                   help="run the suite's cases in parallel on a local cluster of N worker processes")
     p.set_defaults(run=run)
 
 
@@ -93,6 +97,23 @@ def _run_scenes(args: argparse.Namespace) -> int:
     return 0 if not failed else 1
 
 
+def _run_parallel(args: argparse.Namespace, cases, quality, progress):
+    """The cases as tasks of a Dask cluster (``--scheduler`` or ``--workers``)."""
+    from whitted_plugin.distributed.cluster import ClusterError, connect, dashboard
+    from whitted_plugin.validation.runner import run_suite_parallel
+
+    from .errors import UsageError
+
+    try:
+        with connect(args.scheduler, args.workers) as client:
+            link = dashboard(client)
+            if link and not args.quiet:
+                print(f"whitted: Dask dashboard at {link}")
+            return run_suite_parallel(cases, quality, client, progress)
+    except ClusterError as e:
+        raise UsageError(str(e)) from None
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -105,7 +126,11 @@ def run(args: argparse.Namespace) -> int:
         if not (folder if folder.exists() else folder.parent if str(folder.parent) else Path(".")).exists():
             raise UsageError(f"cannot write the report to '{folder}': its parent folder does not exist")
 
+    if args.scheduler is not None and args.workers is not None:
+        raise UsageError("--scheduler and --workers cannot be combined (--workers starts a local cluster)")
     if args.scenes:
+        if args.scheduler is not None or args.workers is not None:
+            raise UsageError("--scheduler and --workers run the suite's cases; scene mode runs in this process")
         if args.suite is not None or args.only or args.list:
             raise UsageError("SCENE cannot be combined with --suite, --only or --list")
         for name in args.scenes:
@@ -137,7 +162,10 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(_progress_line(r), flush=True)
 
-    suite = run_suite(cases, QUALITIES[args.suite], progress)
+    if args.scheduler is not None or args.workers is not None:
+        suite = _run_parallel(args, cases, QUALITIES[args.suite], progress)
+    else:
+        suite = run_suite(cases, QUALITIES[args.suite], progress)
     if args.report is not None:
         index = write_report(suite, args.report)
         if not args.quiet:

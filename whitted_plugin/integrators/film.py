@@ -19,6 +19,10 @@ AOV_CHANNELS: dict[str, tuple[str, ...]] = {
     "normal": ("normal.X", "normal.Y", "normal.Z"),
     "albedo": ("albedo.R", "albedo.G", "albedo.B"),
     "rays": ("rays.count",),
+    "position": ("position.X", "position.Y", "position.Z"),
+    "uv": ("uv.U", "uv.V", "uv.A"),
+    "emission": ("emission.R", "emission.G", "emission.B"),
+    "shape_index": ("shape_index.ID",),
 }
 
 
@@ -33,9 +37,11 @@ def aov_values(aovs, result) -> list:
     for name in aovs:
         if name == "depth":
             out.append(result.depth)
-        elif name in ("normal", "albedo"):
-            v = result.normal if name == "normal" else result.albedo
+        elif name in ("normal", "albedo", "position", "emission", "uv"):
+            v = getattr(result, name)
             out += [v.x, v.y, v.z]
+        elif name == "shape_index":
+            out.append(result.shape_index)
         elif name == "rays":
             out.append(mi.Float(result.rays))  # replaced by the exact per-pixel count when developed
     return out

@@ -3,11 +3,13 @@
 The pattern (:mod:`whitted_plugin.sampling`) decides where samples go and how the frame is split
 into passes; the :class:`FrameJob` turns film positions into camera rays, traces their ray trees,
 keeps the film, counts passes and memory, and turns a progress callback's answer into
-:class:`~whitted_plugin.errors.RenderCancelled` between passes.
+:class:`~whitted_plugin.errors.RenderCancelled` between passes. In a scene that moves
+(:mod:`.motion`) it traces each time stratum's samples against that stratum's scene state.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import drjit as dr
@@ -16,6 +18,7 @@ import mitsuba as mi
 from ..errors import RenderCancelled
 from ..sampling.base import FrameStats, Pattern, Progress, resident_mb
 from .film import Film
+from .motion import TimeStrata, strata_of
 
 # trace(rays, ids, progress) -> TraceResult: the integrator's ray trees for a batch of camera rays
 TraceFn = Callable[..., object]
@@ -55,9 +58,10 @@ class FrameJob:
     """What a pattern needs to render a frame: tracing, the film, progress and pass bookkeeping."""
 
     def __init__(self, trace: TraceFn, film: Film, sensor: mi.Sensor, seed: int, budget_mb: float,
-                 progress: Progress | None, stats: FrameStats):
+                 progress: Progress | None, stats: FrameStats, strata: TimeStrata | None = None):
         self._trace, self.film, self.sensor, self.seed, self.budget_mb = trace, film, sensor, seed, budget_mb
         self._progress = progress
+        self.strata = strata
         self.stop_requested = False
         self.stats = stats
         self._start_mb = resident_mb()
@@ -66,11 +70,48 @@ class FrameJob:
               time: mi.Float | None = None):
         """Camera samples at film positions ``pos``, lens positions ``lens`` and times ``time`` (None:
         the lens centre, the shutter's opening; ids key their random numbers); returns the weighted
-        radiance and the :class:`~.wavefront.TraceResult` (depth from the camera)."""
+        radiance and the :class:`~.wavefront.TraceResult` (depth from the camera).
+
+        In a moving scene ``time`` is each sample's fraction of the shutter interval, and each time
+        stratum's samples are traced against its scene state."""
+        if time is None or self.strata is None:
+            return self._trace_at(pos, ids, lens, progress, time)
+        strata = self.strata
+        n = dr.width(pos)
+        which = strata_of(time, strata.count)
+        ray_time = dr.fma(time, self.sensor.shutter_open_time(), self.sensor.shutter_open())
+        dr.eval(which, ray_time, pos, ids, lens)  # once, not once per stratum
+        L, result = None, None
+        for k in range(strata.count):
+            sel = dr.compress(which == dr.opaque(mi.UInt32, k))  # opaque: one kernel for every stratum
+            if dr.width(sel) == 0:
+                continue
+            strata.enter(k)
+            on_depth = None if progress is None else (lambda f, k=k: progress((k + f) / strata.count))
+            L_k, r_k = self._trace_at(dr.gather(mi.Point2f, pos, sel), dr.gather(mi.UInt32, ids, sel),
+                                      None if lens is None else dr.gather(mi.Point2f, lens, sel), on_depth,
+                                      dr.gather(mi.Float, ray_time, sel))
+            # Evaluated before the scene moves on: a lazy ray query would meet the next state.
+            dr.eval(L_k, [v for _, v in _fields(r_k)])
+            if L is None:
+                L = dr.zeros(mi.Color3f, n)
+                result = dataclasses.replace(r_k, **{f: dr.zeros(type(v), n) for f, v in _fields(r_k)})
+            dr.scatter(L, L_k, sel)  # the scatters of every stratum run together, at the end
+            for f, v in _fields(r_k):
+                dr.scatter(getattr(result, f), v, sel)
+        return L, result
+
+    def _trace_at(self, pos, ids, lens, progress, time):
+        """One batch of camera samples traced against the scene as it is now."""
         rays, weight = camera_rays(self.sensor, pos, lens, time)
         result = self._trace(rays, ids, progress)
         self.film.depth_from_eye(result, rays)
         return result.L * weight, result
+
+    @property
+    def moving(self) -> bool:
+        """Whether samples need a time (the scene moves during the shutter)."""
+        return self.strata is not None
 
     def report(self, fraction: float) -> None:
         """Tell the progress callback how far the frame is; remember a request to stop."""
@@ -93,13 +134,26 @@ class FrameJob:
             raise RenderCancelled(i + 1, count)
 
 
+def _fields(result) -> list:
+    """The (name, array) pairs of a trace result that hold arrays."""
+    pairs = ((f.name, getattr(result, f.name)) for f in dataclasses.fields(result))
+    return [(name, v) for name, v in pairs if v is not None]
+
+
 def render_frame(trace: TraceFn, pattern: Pattern, aovs, sensor: mi.Sensor, seed: int, spp: int,
                  budget_mb: float, progress: Progress | None = None, develop: bool = True,
-                 stats: FrameStats | None = None):
-    """Render ``sensor``'s film with ``pattern``; what it cost goes into ``stats`` as it happens (so a
-    cancelled render's stats say how far it got)."""
+                 stats: FrameStats | None = None, strata: TimeStrata | None = None):
+    """Render ``sensor``'s film with ``pattern`` (in time ``strata`` when the scene moves); what it
+    cost goes into ``stats`` as it happens (so a cancelled render's stats say how far it got). The
+    scene is put back as it was loaded afterwards, cancelled or not."""
     film = Film(sensor, aovs)
-    job = FrameJob(trace, film, sensor, seed, budget_mb, progress, stats if stats is not None else FrameStats())
-    pattern.render(job, spp)
+    job = FrameJob(trace, film, sensor, seed, budget_mb, progress, stats if stats is not None else FrameStats(),
+                   strata)
+    try:
+        pattern.render(job, spp)
+    finally:
+        if strata is not None:
+            job.stats.time_states = strata.updates
+            strata.restore()
     job.stats.rays = film.total_rays()
     return film.develop(develop)

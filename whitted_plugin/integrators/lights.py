@@ -15,6 +15,7 @@ import drjit as dr
 import mitsuba as mi
 
 from ..sampling.random import hash_2d
+from .glossy import GLOSSY, Glossy
 from .lobes import TRANSMISSION, SceneLobes
 
 # Up to this many lights, each light's code is inlined with direct calls; more go through one loop
@@ -65,24 +66,38 @@ def build_light_table(scene_emitters: list, area_samples: int, include_environme
 class Lighting:
     """Sums ``S_i * (light i's contribution)`` at a set of surface interactions."""
 
-    def __init__(self, shading: str, shadows: str, max_segments: int):
+    def __init__(self, shading: str, shadows: str, max_segments: int, glossy: Glossy | None = None):
         self.classic = shading == "classic"
         self.transmissive = shadows == "transmissive"
         self.max_segments = max_segments
+        self.glossy = glossy if glossy is not None and glossy.depth > 0 else None  # the glossy rays, if any
 
     def direct(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, si: mi.SurfaceInteraction3f,
                bsdf: mi.BSDFPtr, slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool,
-               c_r: mi.Color3f | None = None):
+               c_r: mi.Color3f | None = None, queue=None, level: int = 0):
         """Light reflected towards ``si.wi`` by the smooth lobes; returns (radiance, shadow rays cast).
 
         ``lobes``: the scene's delta lobes (transmissive shadows pass through them); ``c_r``, the
         diffuse colour at ``si``, saves a lookup when the caller has it (classic shading).
+        With glossy rays (:mod:`.glossy`), ``queue`` (the rays that found ``si``) and ``level``
+        (their depth in the tree) give the MIS weights: the glossy part of the BSDF at hits that
+        spawn glossy rays, and a correction ``(w_b - 1) L_e`` of the emission a glossy ray found.
         """
         L = dr.zeros(mi.Color3f, dr.width(si))
         rays = dr.zeros(mi.UInt32, dr.width(si))
+        glossy, mis = self.glossy if queue is not None else None, None
+        if glossy is not None:
+            n_area = max((side * side for _, _, side in table.groups), default=1)
+            if glossy.receives(level):
+                L_e = si.emitter(scene).eval(si)
+                w_b = glossy.emission_weight(scene, si, queue.ref, queue.pdf, n_area, mi.Bool(True))
+                L += (w_b - 1.0) * L_e
+            if glossy.at(level) and not self.classic:
+                mis = glossy.spawning(lobes.bsdfs, bsdf, active, queue.beta)
         if table.count == 0:
             return L, rays
         ctx = mi.BSDFContext()
+        ctx_glossy = mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY)
         active = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
         if self.classic:
             c_r = bsdf.eval_diffuse_reflectance(si, active) if c_r is None else c_r
@@ -98,6 +113,10 @@ class Lighting:
             c_l *= dr.square(inv)  # average over the light's strata
             wo = si.to_local(ds.d)
             f = bsdf.eval(ctx, si, wo, active)
+            if mis is not None:  # the glossy part, MIS-weighted against the glossy rays
+                f_g, p_g = bsdf.eval_pdf(ctx_glossy, si, wo, active & mis)
+                w_l = glossy.light_weight(ds.pdf, p_g, mi.Float(side * side), ds.delta)
+                f = dr.select(active & mis, dr.maximum(f - (1.0 - w_l) * f_g, 0.0), f)
             if self.classic:
                 # The seed's model for the whitted BSDF; other BSDFs keep their shape without the 1/pi.
                 h = dr.normalize(wo + si.wi)

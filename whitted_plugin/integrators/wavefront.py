@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import drjit as dr
 import mitsuba as mi
+import numpy as np
 
 from .lights import Lighting, LightTable
 from .lobes import DELTA, SceneLobes
@@ -35,19 +36,32 @@ class TraceResult:
     normal: mi.Vector3f
     albedo: mi.Color3f
     rays: mi.UInt32
+    position: mi.Point3f | None = None  # first hit, world space (0 on a miss)
+    uv: mi.Vector3f | None = None  # the first hit's surface (u, v, 1); 0 on a miss (Cycles' UV pass)
+    emission: mi.Color3f | None = None  # emitted radiance of the first hit (the environment excluded)
+    shape_index: mi.Float | None = None  # 1 + the hit shape's (or instance's) place in scene.shapes(), 0 on a miss
 
 
 class _Queue:
-    """Live rays: origin, direction, throughput and the id of the sample (tree) they belong to."""
+    """Live rays: origin, direction, throughput and the id of the sample (tree) they belong to.
 
-    def __init__(self, o=None, d=None, beta=None, slot=None):
+    ``pdf`` and ``ref``: the glossy pdf of the ray's direction at its parent and the parent's
+    position (for the MIS weight of the emission it finds, :mod:`.glossy`); pdf 0 (the default)
+    for eye rays and delta children, whose emission keeps weight 1."""
+
+    def __init__(self, o=None, d=None, beta=None, slot=None, pdf=None, ref=None):
         self.o, self.d, self.beta, self.slot = o, d, beta, slot
+        if o is not None:
+            pdf = dr.zeros(mi.Float, dr.width(o)) if pdf is None else pdf
+            ref = o if ref is None else ref
+        self.pdf, self.ref = pdf, ref
 
 
 @functools.cache
 def _queue_type(variant: str) -> type:
     """The queue struct with the array types of ``variant`` (Dr.Jit needs them spelled out)."""
-    fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32}
+    fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32, "pdf": mi.Float,
+              "ref": mi.Point3f}
     return type(f"Queue_{variant}", (_Queue,), {"DRJIT_STRUCT": fields})
 
 
@@ -96,6 +110,7 @@ class Wavefront:
         self.ambient = mi.Color3f(ambient)
         self.has_ambient = any(float(c) > 0 for c in ambient)
         self.hide_emitters = hide_emitters
+        self._index_table = None  # (shape identities, the shapes, registry id -> 1 + place): see _shape_index
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
@@ -123,14 +138,16 @@ class Wavefront:
             # Emission seen along the ray (area lights on a hit, the environment on escape),
             # local illumination by shadow rays, and the ambient term.
             contrib = dr.zeros(mi.Color3f, dr.width(si))
-            if not (first and self.hide_emitters):
-                contrib += si.emitter(scene).eval(si)
+            shown = not (first and self.hide_emitters)
+            emitted = si.emitter(scene).eval(si) if shown or "emission" in self.aovs else None
+            if shown:
+                contrib += emitted
             # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
             c_r = None
             if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
                 c_r = bsdf.eval_diffuse_reflectance(si, hit)
             local, shadow_rays = self.lighting.direct(
-                scene, table, lobes, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r)
+                scene, table, lobes, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r, queue, depth)
             contrib += local
             if self.has_ambient:
                 contrib += self.ambient * c_r
@@ -138,12 +155,18 @@ class Wavefront:
             cast = shadow_rays + 1
 
             if first:  # alpha, and only the first-hit AOVs that were asked for
-                first_hit = (hit | (scene.environment() is not None),
+                # Mitsuba's alpha: the environment counts as seen unless emitters are hidden.
+                env = scene.environment() is not None and not self.hide_emitters
+                first_hit = (hit | env,
                              dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
                              dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
-                             c_r if "albedo" in self.aovs else None)
+                             c_r if "albedo" in self.aovs else None,
+                             dr.select(hit, si.p, 0.0) if "position" in self.aovs else None,
+                             dr.select(hit, mi.Vector3f(si.uv.x, si.uv.y, 1.0), 0.0) if "uv" in self.aovs else None,
+                             dr.select(hit, emitted, 0.0) if "emission" in self.aovs else None,
+                             self._shape_index(scene, si, hit) if "shape_index" in self.aovs else None)
             last = depth + 1 == self.max_depth
-            parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes)
+            parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes, depth, seed)
             dr.eval(contrib, cast, parts, first_hit if first else None)
             queue, links = (None, []) if last else _next_level(parts, Queue)
             levels.append(_Level(contrib, cast, links))
@@ -162,23 +185,47 @@ class Wavefront:
                 rays_up += dr.gather(mi.UInt32, rays, pos, live)
             L, rays = L_up, rays_up
             dr.eval(L, rays)
-        valid, t, normal, albedo = first_hit
-        return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays)
+        valid, t, normal, albedo, position, uv, emission, index = first_hit
+        return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays, position=position,
+                           uv=uv, emission=emission, shape_index=index)
 
-    def _children(self, si, bsdf, ray, queue, hit, Queue, lobes: SceneLobes):
-        """The mirror, refracted and pass-through rays of each hit, with their live masks.
+    def _shape_index(self, scene: mi.Scene, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Float:
+        """1 + the place in ``scene.shapes()`` of the shape hit (of its instance, for a shape in a
+        shape group), 0 on a miss: a table from Dr.Jit's registry ids (what a shape pointer holds in
+        a JIT variant) to places, rebuilt when the scene's shapes change."""
+        shapes = scene.shapes()
+        key = tuple(id(s) for s in shapes)
+        if self._index_table is None or self._index_table[0] != key:
+            ids = np.array([dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s)).numpy()[0] for s in shapes], np.uint32)
+            table = np.zeros(int(ids.max(initial=0)) + 1, np.float32)
+            table[ids] = np.arange(1, len(ids) + 1, dtype=np.float32)
+            self._index_table = (key, shapes, mi.Float(table))
+        table = self._index_table[2]
+        inst = dr.reinterpret_array(mi.UInt32, si.instance)
+        rid = dr.select(inst > 0, inst, dr.reinterpret_array(mi.UInt32, si.shape))
+        return dr.select(hit, dr.gather(mi.Float, table, rid, hit & (rid < dr.width(table))), 0.0)
+
+    def _children(self, si, bsdf, ray, queue, hit, Queue, lobes: SceneLobes, depth: int = 0, seed=None):
+        """The mirror, refracted, pass-through and glossy rays of each hit, with their live masks.
 
         Each delta lobe (:mod:`.lobes`, exact for composites) is one child; the null (cut-out) lobe
-        continues the ray unchanged, weighted by the null transmission."""
+        continues the ray unchanged, weighted by the null transmission (keeping the ray's glossy
+        pdf and origin: it is the same direction from the same parent); hits at ``depth`` within
+        ``glossy_depth`` add their glossy rays (:mod:`.glossy`)."""
         children = []
         for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Radiance, DELTA, hit):
             beta = queue.beta * lobe.weight
             live = lobe.valid & (dr.max(beta) > self.min_weight)
             children.append((live, Queue(si.spawn_ray(lobe.wo).o, lobe.wo, beta, queue.slot)))
+        glossy = self.lighting.glossy
+        if glossy is not None and glossy.at(depth):
+            spawn = glossy.spawning(lobes.bsdfs, bsdf, hit, queue.beta)
+            for wo, beta, pdf, slot, live in glossy.children(si, bsdf, queue.beta, queue.slot, seed, depth, spawn):
+                children.append((live, Queue(si.spawn_ray(wo).o, wo, beta, slot, pdf, si.p)))
         if not lobes.null:
             return children
         active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)
         live = active & (dr.max(beta) > self.min_weight)
-        children.append((live, Queue(si.spawn_ray(ray.d).o, ray.d, beta, queue.slot)))
+        children.append((live, Queue(si.spawn_ray(ray.d).o, ray.d, beta, queue.slot, queue.pdf, queue.ref)))
         return children

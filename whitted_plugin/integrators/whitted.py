@@ -12,8 +12,11 @@ from .. import settings
 from ..sampling import FrameStats, pattern_for
 from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
+from .glossy import Glossy, resolve_depth, spawns_glossy
+from .glossy import notes as glossy_notes
 from .lights import Lighting, LightTable, build_light_table
 from .lobes import SceneLobes, scene_lobes
+from .motion import Motion, TimeStrata
 from .wavefront import Wavefront
 
 log = logging.getLogger("whitted_plugin")
@@ -29,7 +32,9 @@ _DOC_TAIL = r"""
 The ray tree is deterministic: at a surface that both reflects and transmits, both rays are
 traced with their weights, with no Russian roulette and no random lobe choice; every light is
 sampled at every shaded point. Delta lobes (mirrors, dielectrics, cut-outs) spawn rays; smooth
-lobes are lit by shadow rays only. The tree is traced breadth first over a compacted queue of live
+lobes are lit by shadow rays, and the rough (glossy) lobes of the first ``glossy_depth`` hits also
+spawn ``glossy_samples`` stratified rays, combined with the shadow rays by multiple importance
+sampling (:mod:`whitted_plugin.integrators.glossy`). The tree is traced breadth first over a compacted queue of live
 rays, so only live branches cost time.
 
 ``render()`` renders through the sampling pattern of ``aa`` (:mod:`whitted_plugin.sampling`) and
@@ -73,11 +78,14 @@ def define() -> type:
             c = self.config
             self.pattern = pattern_for(c)
             depth = UNLIMITED_DEPTH if c.max_depth == -1 else c.max_depth
-            lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8))
+            glossy = Glossy(resolve_depth(c.glossy_depth, c.shading), c.glossy_samples, depth, c.shading == "classic",
+                            c.min_weight)
+            lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8), glossy=glossy)
             self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
             self._table: LightTable | None = None
             self._lobes: SceneLobes | None = None
             self.stats = FrameStats()  # what the last render() cost
+            self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
@@ -108,10 +116,22 @@ def define() -> type:
                     (log.info if "instances" in note else log.warning)("whitted: %s", note)
             return self._lobes
 
+        def memory_budget(self, scene: mi.Scene) -> float:
+            """The budget the passes are planned with: ``memory_budget``, divided by the glossy rays'
+            fan-out (a tree's widest depth holds up to ``glossy.fanout`` times the eye rays) where
+            the scene has BSDFs that spawn them."""
+            glossy = self.wavefront.lighting.glossy
+            if glossy is None or not any(spawns_glossy(b) for b in self.scene_lobes(scene).bsdfs):
+                return self.config.memory_budget
+            return self.config.memory_budget / glossy.fanout
+
         @property
         def approximations(self) -> list[str]:
-            """What the last scene rendered needed approximated (names the plugin and what)."""
-            return list(self._lobes.notes) if self._lobes is not None else []
+            """What the last scene rendered needed approximated (names the plugin and what), and what its
+            rough lobes got (glossy rays or shadow rays only)."""
+            if self._lobes is None:
+                return []
+            return list(self._lobes.notes) + glossy_notes(self._lobes.bsdfs, self.wavefront.lighting.glossy)
 
         @property
         def last_ray_count(self) -> int:
@@ -142,8 +162,9 @@ def define() -> type:
                 def trace(rays, ids, on_depth):
                     return self.trace(scene, mi.Ray3f(rays), seed, ids, on_depth)
 
+                strata = TimeStrata(scene, self.motion, self.config.time_samples) if self.motion else None
                 image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
-                                     self.config.memory_budget, progress, develop, self.stats)
+                                     self.memory_budget(scene), progress, develop, self.stats, strata)
                 if evaluate:
                     dr.eval(image)
                 return image

@@ -21,7 +21,7 @@ import mitsuba as mi
 
 from ..errors import RenderCancelled
 from .base import Pattern, budget_lanes
-from .random import lens_position
+from .random import lens_position, time_position
 
 # trace(positions, ids) -> (radiance, rays cast) for continuous film positions
 TraceFn = Callable[..., tuple]
@@ -211,7 +211,8 @@ class AdaptivePattern(Pattern):
                 sel = dr.arange(mi.UInt32, min(chunk, n - start)) + start
                 ids_c = dr.gather(mi.UInt32, ids, sel)
                 L_c, result = job.trace(dr.gather(mi.Point2f, pos, sel), ids_c,
-                                        lens_position(ids_c, seed) if lens else None, None)
+                                        lens_position(ids_c, seed) if lens else None, None,
+                                        time_position(ids_c, seed) if job.moving else None)
                 dr.scatter(L, L_c, sel)
                 dr.scatter(rays_out, result.rays, sel)
                 if level0:

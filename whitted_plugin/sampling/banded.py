@@ -17,7 +17,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .base import Band, Pattern, plan_bands
-from .random import jitter_position, lens_position
+from .random import jitter_position, lens_position, stratified_time
 
 
 @dataclass
@@ -44,6 +44,12 @@ class BandedPattern(Pattern):
     def lens_sample(self, index: mi.UInt32, sampler: mi.Sampler | None, seed) -> mi.Point2f:
         """The aperture position of each sample (for sensors with a lens)."""
         return lens_position(index, seed)
+
+    def time_sample(self, samples: Samples, spp: int, sampler: mi.Sampler | None, seed) -> mi.Float:
+        """When in the shutter interval each sample is taken, in [0, 1) (scenes that move): stratified
+        over the ``spp`` samples of its pixel."""
+        spp_o = dr.opaque(mi.UInt32, spp)
+        return stratified_time(samples.index - samples.pixel * spp_o, spp_o, samples.pixel, samples.index, seed)
 
     def band_samples(self, film: mi.Film, band: Band, spp: int, sampler: mi.Sampler | None, seed) -> Samples:
         """The ``spp`` samples of every pixel in ``band`` (``spp`` here: camera samples per pixel)."""
@@ -86,7 +92,9 @@ class BandedPattern(Pattern):
             sampler = self.prepare_sampler(job.sensor, band.seed, spp_px, lanes)
             samples = self.band_samples(film.mi_film, band, spp_px, sampler, seed)
             lens = self.lens_sample(samples.index, sampler, seed) if job.sensor.needs_aperture_sample() else None
-            L, result = job.trace(samples.pos, samples.index, lens, lambda f, i=i: job.report((i + f) / len(bands)))
+            time = self.time_sample(samples, spp_px, sampler, seed) if job.moving else None
+            L, result = job.trace(samples.pos, samples.index, lens, lambda f, i=i: job.report((i + f) / len(bands)),
+                                  time)
             if box:
                 # One value per pixel (its samples are consecutive lanes): no atomics, a fixed sum order.
                 film.put_rows(band.y0, band.y1, [dr.block_sum(v, spp_px) / spp_px
@@ -119,6 +127,9 @@ class SamplerPattern(BandedPattern):
 
     def lens_sample(self, index, sampler, seed) -> mi.Point2f:
         return sampler.next_2d()
+
+    def time_sample(self, samples, spp, sampler, seed) -> mi.Float:
+        return sampler.next_1d()
 
     def sample_count(self, sensor: mi.Sensor, spp: int) -> int:
         """The count the sampler takes for ``spp``, as Mitsuba's own render() does: it asks the sampler

@@ -1,7 +1,7 @@
 """The protocol every sampling pattern follows, and what the patterns share.
 
 A pattern decides, for one frame: how many camera samples a pixel gets, where on the film they fall
-(and, through :meth:`Pattern.lens_sample`, where on the lens), how they are filtered into pixels,
+(and where on the lens, and, in a scene that moves, when in the shutter), how they are filtered into pixels,
 and how the frame splits into passes that fit a memory budget. It renders the frame through a
 :class:`FrameJob` that the integrator hands it (trace camera samples, write to the film, report
 progress), so the patterns hold no renderer state and the integrator knows no pattern by name.
@@ -43,6 +43,7 @@ class FrameStats:
     samples: int = 0
     primary: int = 0
     refined: list = field(default_factory=list)
+    time_states: int = 0  # scene states entered for motion blur (time strata, per pass)
 
 
 # progress(fraction_done) -> True to stop after the current pass

@@ -75,10 +75,14 @@ def load_scene(source, *, frame=None, camera=None, resolution=None, integrator=N
     spec = _spec(source, frame, camera, resolution)
     d = build.scene_dict(spec, integrator=integrator, film=film, sampler=sampler)
     try:
-        return mi.load_dict(d, parallel=False)
+        scene = mi.load_dict(d, parallel=False)
     except RuntimeError as e:
         text = str(e).strip().splitlines()
         raise UsdSceneError(spec.file, f"Mitsuba cannot build the scene: {text[-1] if text else e}") from None
+    from ..integrators.motion import attach
+
+    attach(scene, spec.motion)  # what moves in the shutter (motion blur)
+    return scene
 
 
 @dataclass

@@ -2,8 +2,10 @@
 
 The one place the USD reader meets Mitsuba (a variant must be set): meshes become ``mi.Mesh``,
 textures ``bitmap`` textures over ``mi.Bitmap``, BSDFs are loaded once per material and
-two-sidedness, transforms become ``mi.ScalarTransform4f``. Everything else stays a plain
-dictionary, so the result can still be edited before ``mi.load_dict``.
+two-sidedness, transforms become ``mi.ScalarTransform4f``; the copies of each instanced prototype
+are flattened into world-space shapes or kept as Mitsuba ``instance`` shapes, as :func:`.flatten.plan`
+decides. Everything else stays a plain dictionary, so the result can still be edited before
+``mi.load_dict``.
 
 Caches are keyed by value: a BSDF by its material's key (name and BSDF description) and whether it
 is two-sided, a texture by its :attr:`~.specs.TextureSpec.key` (decoded image, wrap, filter, uv
@@ -18,6 +20,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..settings import to_mitsuba
+from . import flatten
 from .specs import (
     ImageSpec,
     InstanceSpec,
@@ -68,30 +71,83 @@ class Builder:
         self.textures: dict = {}
         self.bitmaps: dict = {}
         self.hits = {"bsdf": 0, "texture": 0, "bitmap": 0}
+        self.analytic_spheres = flatten.ANALYTIC_SPHERES  # left for flattened instances
 
     # --- the scene --------------------------------------------------------------------------------
 
     def scene_dict(self, *, integrator=None, film=None, sampler=None) -> dict:
         scene: dict = {"type": "scene"}
+        native: dict[str, list] = {}  # shape group -> the world matrices of its native instances
+        for item in self.spec.items:
+            if isinstance(item, InstanceSpec):
+                native.setdefault(item.group, []).append(item.to_world)
+        native = {g: np.asarray(m, dtype=np.float64).reshape(-1, 4, 4) for g, m in native.items()}
+        flat: set[str] = set()  # groups flattened into world shapes (their instances are in them)
         for item in self.spec.items:
             if isinstance(item, (MeshSpec, SphereSpec)):
                 scene[item.name] = self.shape(item)
             elif isinstance(item, LightSpec):
                 scene[item.name] = self.value(item.params)
             elif isinstance(item, ShapeGroupSpec):
-                scene[item.name] = self.group(item)
+                matrices = native.get(item.name, np.zeros((0, 4, 4)))
+                if flatten.plan(item, len(matrices)) == "flatten":
+                    scene.update(self.flattened(item, matrices))
+                    flat.add(item.name)
+                else:
+                    scene[item.name] = self.group(item)
             elif isinstance(item, InstanceSpec):
-                scene[item.name] = self.instance(item.group, item.to_world)
+                if item.group not in flat:
+                    scene[item.name] = self.instance(item.group, item.to_world)
             elif isinstance(item, PointInstancerSpec):
-                for g in item.groups:
-                    scene[g.name] = self.group(g)
-                for name, gid, m in zip(item.names, item.group_of, item.matrices, strict=True):
-                    scene[name] = self.instance(gid, m)
+                scene.update(self.point_instancer(item))
             else:
                 raise TypeError(f"not a scene item: {item!r}")
         scene["sensor"] = self.sensor(film, sampler)
         scene["integrator"] = self.integrator(integrator)
         return scene
+
+    def point_instancer(self, pi: PointInstancerSpec) -> dict:
+        """The scene entries of a point instancer: each prototype flattened or instanced (:func:`.flatten.plan`)."""
+        out: dict = {}
+        by_group = pi.by_group()
+        for g in pi.groups:
+            matrices = by_group.get(g.name)
+            if matrices is None:
+                continue
+            if flatten.plan(g, len(matrices)) == "flatten":
+                out.update(self.flattened(g, matrices))
+            else:
+                out[g.name] = self.group(g)
+        for name, gid, m in zip(pi.names, pi.group_of, pi.matrices, strict=True):
+            if gid in out:
+                out[name] = self.instance(gid, m)
+        return out
+
+    def flattened(self, g: ShapeGroupSpec, matrices: np.ndarray) -> dict:
+        """The shapes of ``g`` copied into world space by each of ``matrices`` (k, 4, 4): one mesh
+        per prototype mesh, and world spheres (or one tessellated mesh) per prototype sphere. Their
+        ids contain a ``:``, which reader names never do."""
+        out: dict = {}
+        if len(matrices) == 0:
+            return out
+        for s in g.shapes:
+            key = f"{g.name}:{s.name}"
+            if isinstance(s, MeshSpec):
+                out[key] = self.shape(MeshSpec(key, s.prim, **flatten.mesh_copies(s, matrices), material=s.material,
+                                               double_sided=s.double_sided))
+                continue
+            centers, radii, similar = flatten.sphere_copies(s, matrices)
+            if similar.all() and len(matrices) <= self.analytic_spheres:
+                self.analytic_spheres -= len(matrices)
+                for i, (c, r) in enumerate(zip(centers, radii, strict=True)):
+                    out[f"{key}:{i}"] = self.shape(SphereSpec(f"{key}:{i}", s.prim, tuple(c), float(r), s.material,
+                                                              s.double_sided))
+                continue
+            positions, faces, normals = flatten.sphere_mesh(s.center, s.radius, flatten.sphere_segments(len(matrices)))
+            proto = MeshSpec(key, s.prim, positions, faces, normals, material=s.material, double_sided=s.double_sided)
+            out[key] = self.shape(MeshSpec(key, s.prim, **flatten.mesh_copies(proto, matrices), material=s.material,
+                                           double_sided=s.double_sided))
+        return out
 
     def group(self, g: ShapeGroupSpec) -> dict:
         out: dict = {"type": "shapegroup"}
@@ -200,11 +256,17 @@ class Builder:
         else:
             to_world = self.transform4(c.to_world)
         sensor: dict = {"type": c.projection}
-        if c.projection == "perspective":
+        if c.projection == "perspective" and c.aperture_radius > 0:  # thinlens has no principal point offset
+            sensor.update(type="thinlens", fov_axis=c.fov_axis, fov=c.fov, aperture_radius=c.aperture_radius,
+                          focus_distance=c.focus_distance)
+        elif c.projection == "perspective":
             sensor.update(fov_axis=c.fov_axis, fov=c.fov)
             if c.principal_point is not None:
                 sensor.update(principal_point_offset_x=c.principal_point[0],
                               principal_point_offset_y=c.principal_point[1])
+        sensor.update(c.ranges)
+        if c.shutter[1] > c.shutter[0]:  # time codes relative to the frame (motion blur: usd.motion)
+            sensor.update(shutter_open=c.shutter[0], shutter_close=c.shutter[1])
         film_d = film_dict(c.width, c.height)
         if film:
             film_d.update(film)

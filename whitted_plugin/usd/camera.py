@@ -9,6 +9,16 @@ Focal length and apertures are in tenths of a scene unit; only their ratios matt
 perspective camera, while an orthographic camera's apertures are its window in scene units / 10.
 When the image aspect differs from the apertures' the window is expanded to fit (usdview's
 default ``fit`` policy): the whole aperture stays visible.
+
+USD has no panoramic projection: a camera with ``whitted:projection = "equirectangular"`` (what the
+Blender add-on writes for an equirectangular panorama) renders with the project's
+``equirectangular`` sensor over ``whitted:longitudeRange`` and ``whitted:latitudeRange`` (degrees;
+default the whole sphere), its apertures ignored. Any other ``whitted:projection`` is a warning.
+
+Depth of field: ``fStop > 0`` with ``focusDistance > 0`` makes Mitsuba's ``thinlens``, aperture
+radius ``focalLength / (2 fStop)`` (tenths of a scene unit), focused at ``focusDistance`` (scene
+units); ``fStop = 0`` is a pinhole. The shutter, ``shutter:open`` .. ``shutter:close`` (time codes
+relative to the frame), goes into the spec for :mod:`.motion`.
 """
 
 from __future__ import annotations
@@ -84,6 +94,14 @@ def camera_spec(ctx: Context, prim: Usd.Prim, resolution: tuple[int, int] | None
         far = near * 1e6
     common = {"prim": str(prim.GetPath()), "near_clip": near, "far_clip": far, "width": int(width),
               "height": int(height)}
+    common["shutter"] = shutter(ctx, prim)
+    projection = prim.GetAttribute("whitted:projection")
+    if projection and projection.HasAuthoredValue():
+        if str(projection.Get()) == "equirectangular":
+            return CameraSpec(projection="equirectangular", to_world=matrix(frame @ FLIP),
+                              ranges=_panorama_ranges(prim), **common)
+        ctx.warn("camera", prim, f"whitted:projection '{projection.Get()}' is not supported; "
+                                 "the USD projection renders")
     if gf.projection == Gf.Camera.Orthographic:
         # Offsets move the window in the camera plane; the window is in tenths of a scene unit.
         shift = np.eye(4)
@@ -97,14 +115,50 @@ def camera_spec(ctx: Context, prim: Usd.Prim, resolution: tuple[int, int] | None
     if not focal > 0:
         ctx.warn("camera", prim, f"focalLength {focal} is not positive; using 50")
         focal = 50.0
-    if gf.fStop > 0 and gf.focusDistance > 0:
-        ctx.warn("camera", prim, "depth of field (fStop, focusDistance) is ignored: a pinhole camera renders")
+    lens = thin_lens(ctx, prim, gf, focal)
+    if lens and (gf.horizontalApertureOffset or gf.verticalApertureOffset):
+        ctx.warn("camera", prim, "aperture offsets are ignored with depth of field (Mitsuba's thinlens has none)")
     return CameraSpec(
         projection="perspective", to_world=matrix(frame @ FLIP),
         fov=math.degrees(2 * math.atan(h_eff / (2 * focal))), fov_axis="x",
         # Mitsuba's offsets are fractions of the film; its +x is image right, +y image down.
         principal_point=(float(gf.horizontalApertureOffset) / h_eff, -float(gf.verticalApertureOffset) / v_eff),
-        **common)
+        **lens, **common)
+
+
+def thin_lens(ctx: Context, prim: Usd.Prim, gf: Gf.Camera, focal: float) -> dict:
+    """Depth of field: Mitsuba ``thinlens`` parameters in metres (``{}`` for a pinhole). ``fStop`` 0
+    is a pinhole; the aperture radius is ``focalLength / (2 fStop)`` (tenths of a scene unit) and
+    the lens focuses at ``focusDistance`` (scene units)."""
+    f_stop, focus = float(gf.fStop), float(gf.focusDistance)
+    if not (f_stop > 0 and math.isfinite(f_stop)):
+        return {}
+    if not (focus > 0 and math.isfinite(focus)):
+        ctx.warn("camera", prim, f"fStop {f_stop:g} with focusDistance {focus:g}: no focus plane, a pinhole renders")
+        return {}
+    mpu = ctx.meters_per_unit
+    return {"aperture_radius": focal / 10 * mpu / (2 * f_stop), "focus_distance": focus * mpu}
+
+
+def shutter(ctx: Context, prim: Usd.Prim) -> tuple[float, float]:
+    """The camera's ``shutter:open`` and ``shutter:close`` (time codes relative to the frame); an
+    interval that does not open (close <= open) is an instant, (0, 0)."""
+    c = UsdGeom.Camera(prim)
+    t_open, t_close = float(c.GetShutterOpenAttr().Get(ctx.time)), float(c.GetShutterCloseAttr().Get(ctx.time))
+    if not (math.isfinite(t_open) and math.isfinite(t_close)) or t_close < t_open:
+        ctx.warn("camera", prim, f"shutter ({t_open:g}, {t_close:g}) does not open; no motion blur")
+        return (0.0, 0.0)
+    return (t_open, t_close) if t_close > t_open else (0.0, 0.0)
+
+
+def _panorama_ranges(prim: Usd.Prim) -> tuple[tuple[str, float], ...]:
+    """The equirectangular sensor's ranges (degrees) from ``whitted:longitudeRange`` / ``latitudeRange``."""
+    out = []
+    for axis, default in (("longitude", (-180.0, 180.0)), ("latitude", (-90.0, 90.0))):
+        attr = prim.GetAttribute(f"whitted:{axis}Range")
+        lo, hi = attr.Get() if attr and attr.HasAuthoredValue() else default
+        out += [(f"{axis}_min", float(lo)), (f"{axis}_max", float(hi))]
+    return tuple(out)
 
 
 def default_camera(ctx: Context, bounds: Gf.Range3d, resolution: tuple[int, int] | None) -> CameraSpec:

@@ -19,10 +19,11 @@ from pxr import Gf, Usd, UsdGeom, UsdLux, UsdShade
 
 from ..settings import SettingError, from_usd
 from . import camera as cam
+from . import curves, instancing, lights
 from . import geometry as geo
-from . import instancing, lights
 from .diagnostics import Report, UsdSceneError
 from .materials import MaterialTranslator, display_color_material, rgb
+from .motion import read_motion
 from .specs import (
     InstanceSpec,
     LightSpec,
@@ -37,7 +38,7 @@ from .specs import (
 from .stage import Context, is_rendered, make_context, open_stage
 
 IMPLICIT = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1", "Plane")
-UNSUPPORTED = ("BasisCurves", "NurbsCurves", "HermiteCurves", "Points", "NurbsPatch", "Volume", "TetMesh",
+UNSUPPORTED = ("NurbsCurves", "HermiteCurves", "NurbsPatch", "Volume", "TetMesh",
                "OpenVDBAsset", "Field3DAsset", "GeometryLight", "PortalLight", "PluginLight")
 SKIPPED = ("Material", "Shader", "NodeGraph", "RenderSettings", "RenderProduct", "RenderVar", "RenderPass",
            "GeomSubset")
@@ -54,6 +55,7 @@ class _Reader:
         self.names: set = set()
         self.cameras: list[Usd.Prim] = []
         self.environment = None
+        self.usdlux_lights = 0  # UsdLux light prims and MeshLightAPI gprims met (emissive materials are not)
 
     # --- naming and materials -------------------------------------------------------------------
 
@@ -125,7 +127,11 @@ class _Reader:
                 elif not prim.IsInstanceProxy():
                     ctx.warn("light", prim, "lights inside PointInstancer prototypes are skipped")
                 continue
-            if kind in UNSUPPORTED or prim.IsA(UsdGeom.Curves) or prim.IsA(UsdGeom.Points):
+            if prim.IsA(UsdGeom.Points) or prim.IsA(UsdGeom.BasisCurves):
+                (curves.read_points if prim.IsA(UsdGeom.Points) else curves.read_curves)(self, prim, into, origin)
+                it.PruneChildren()
+                continue
+            if kind in UNSUPPORTED or prim.IsA(UsdGeom.Curves):
                 ctx.warn("unsupported", prim, f"{kind or 'typeless'} prims are not supported; skipped")
                 it.PruneChildren()
                 continue
@@ -207,6 +213,7 @@ class _Reader:
         """The area emitter of a gprim (its MeshLightAPI, else its material's emission), or ``None``."""
         radiance = None
         if emissive_light:
+            self.usdlux_lights += 1
             radiance = lights.mesh_light_radiance(self.ctx, prim, area)
             self.ctx.report.lights.append(f"{prim.GetPath()} (mesh light)")
         elif m.emission is not None:
@@ -222,6 +229,7 @@ class _Reader:
 
     def light(self, prim: Usd.Prim) -> None:
         ctx = self.ctx
+        self.usdlux_lights += 1
         try:
             translated = lights.translate_light(ctx, prim)
         except (ValueError, TypeError, IndexError, RuntimeError) as e:  # malformed data: skip the light
@@ -264,7 +272,7 @@ class _Reader:
                 self.light(p)
 
     def point_instancer(self, prim: Usd.Prim) -> None:
-        protos, instances = instancing.point_instances(self.ctx, prim)
+        protos, proto_of, matrices = instancing.point_instances(self.ctx, prim)
         gids, groups = {}, []
         for j, proto in enumerate(protos):
             if not proto:
@@ -274,16 +282,25 @@ class _Reader:
             if shapes:
                 gids[j] = self.name(f"group_{proto.GetPath()}")
                 groups.append(ShapeGroupSpec(gids[j], str(proto.GetPath()), shapes))
-        names, group_of, matrices = [], [], []
-        for j, m in instances:
-            if j in gids:
-                names.append(self.name(f"{prim.GetPath()}_{len(names)}"))
-                group_of.append(gids[j])
-                matrices.append(m)
-        self.items.append(PointInstancerSpec(str(prim.GetPath()), groups, names, group_of,
-                                             np.array(matrices, dtype=np.float64).reshape(-1, 4, 4)))
-        self.ctx.report.instances.append(f"{prim.GetPath()} (PointInstancer: {len(names)} instances of "
+        drawn = np.isin(proto_of, list(gids))
+        if len(proto_of) and not drawn.any():
+            self.ctx.warn("instancer", prim, "no prototype of this PointInstancer has geometry to render "
+                                             "(prototypes must be defined prims, all their ancestors too); skipped")
+        proto_of, matrices = proto_of[drawn], matrices[drawn]
+        self.items.append(PointInstancerSpec(str(prim.GetPath()), groups, self.names_for(str(prim.GetPath()),
+                                                                                          len(proto_of)),
+                                             [gids[j] for j in proto_of.tolist()], matrices))
+        self.ctx.report.instances.append(f"{prim.GetPath()} (PointInstancer: {len(proto_of)} instances of "
                                          f"{len(gids)} prototypes)")
+
+    def names_for(self, base: str, n: int) -> list[str]:
+        """``n`` unique names ``base_0`` .. ``base_{n-1}`` (one :meth:`name` call each only on a clash)."""
+        stem = re.sub(r"[^A-Za-z0-9_]", "_", base).strip("_") or "prim"
+        names = [f"{stem}_{i}" for i in range(n)]
+        if self.names.isdisjoint(names):
+            self.names.update(names)
+            return names
+        return [self.name(f"{base}_{i}") for i in range(n)]
 
 
 def read(path, *, frame=None, camera=None, resolution=None) -> StageSpec:
@@ -308,25 +325,48 @@ def read(path, *, frame=None, camera=None, resolution=None) -> StageSpec:
     spp = _spp(ctx, settings)
     integrator = _integrator_settings(ctx, settings)
     cam_path = camera or cam.settings_camera(settings)
+    cam_prim = None
     if cam_path is not None:
         prim = stage.GetPrimAtPath(cam_path) if _valid_path(cam_path) else None
         if not prim or not prim.IsA(UsdGeom.Camera):
             known = ", ".join(report.cameras) or "none"
             raise UsdSceneError(path, f"no camera prim at {cam_path} (cameras: {known})")
-        sensor = cam.camera_spec(ctx, prim, resolution)
+        sensor, cam_prim = cam.camera_spec(ctx, prim, resolution), prim
     elif r.cameras:
-        sensor = cam.camera_spec(ctx, r.cameras[0], resolution)
+        sensor, cam_prim = cam.camera_spec(ctx, r.cameras[0], resolution), r.cameras[0]
     else:
         sensor = cam.default_camera(ctx, _framing_bounds(ctx, stage, r.items), resolution)
         report.note("the stage has no camera: a default perspective camera frames the stage's bounds")
-    if not report.lights:
+    if _wants_default_light(ctx, settings, r):
         r.items.append(LightSpec("default_light", None, "environment",
                                  {"type": "constant", "radiance": rgb((1.0, 1.0, 1.0))}))
-        report.note("the stage has no lights: a white dome of radiance 1 lights it")
+        emissive = " (emissive materials do not count)" if report.lights else ""
+        report.note(f"the stage has no UsdLux light{emissive}: a white dome of radiance 1 lights it")
+    motion = read_motion(ctx, sensor.shutter, r.items, cam_prim,
+                         lambda p: m.uv_set if (m := r.material_for(p)) is not None else "st")
+    report.flush()
     return StageSpec(
         file=str(path), up_axis=ctx.up_axis, meters_per_unit=ctx.meters_per_unit,
         time=None if ctx.time.IsDefault() else float(ctx.time.GetValue()), cameras=list(report.cameras),
-        camera=sensor, items=r.items, materials=r.materials, integrator=integrator, spp=spp, report=report)
+        camera=sensor, items=r.items, materials=r.materials, integrator=integrator, spp=spp, report=report,
+        motion=motion)
+
+
+def _wants_default_light(ctx: Context, settings: Usd.Prim | None, r: _Reader) -> bool:
+    """The default light: only on a stage with no UsdLux light, and never when the render settings
+    prim says ``whitted:defaultLight = false`` (the Blender add-on's writer, for a scene without
+    lights and with a black world). A value that is not a bool is a :class:`UsdSceneError`."""
+    if r.usdlux_lights:
+        return False
+    attr = settings.GetAttribute("whitted:defaultLight") if settings is not None else None
+    if not attr or not attr.HasAuthoredValue():
+        return True
+    value = attr.Get()
+    if not isinstance(value, (bool, np.bool_)):
+        raise UsdSceneError(ctx.path, f"whitted:defaultLight must be a bool, got {value!r}", str(settings.GetPath()))
+    if not value:
+        ctx.report.note(f"whitted:defaultLight = false on {settings.GetPath()}: no default light")
+    return bool(value)
 
 
 def _framing_bounds(ctx: Context, stage: Usd.Stage, items: list) -> Gf.Range3d:

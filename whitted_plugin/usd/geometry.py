@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Usd, UsdGeom, UsdShade
 
+from . import skinning
 from .stage import Context, uniform_scale
 
 SEGMENTS = 48  # around the axis of tessellated cylinders, cones and capsules
@@ -61,13 +62,34 @@ def _primvar(ctx: Context, api: UsdGeom.PrimvarsAPI, name: str) -> Primvar | Non
     pv = api.GetPrimvar(name)
     if not pv or not pv.HasValue():
         return None
-    value = pv.ComputeFlattened(ctx.time)
+    if pv.GetElementSize() != 1:
+        # Exporters write elementSize = 24 and the like on one-value-per-element data, on which pxr's
+        # ComputeFlattened fails (a pxr error, no value): read it as elementSize 1.
+        ctx.warn(f"primvar:{name}", api.GetPrim(),
+                 f"primvar '{name}' has elementSize {pv.GetElementSize()}; read as 1 value per element")
+        value = _flattened_by_element(ctx, pv, name)
+    else:
+        value = pv.ComputeFlattened(ctx.time)
     arr = _array(value)
     if arr is None:
         if value is not None:
             ctx.warn(f"primvar:{name}", api.GetPrim(), f"primvar '{name}' is not an array of numbers; ignored")
         return None
     return Primvar(arr, str(pv.GetInterpolation()))
+
+
+def _flattened_by_element(ctx: Context, pv: UsdGeom.Primvar, name: str) -> np.ndarray | None:
+    """An indexed primvar's values flattened one value per index, whatever its elementSize."""
+    value = pv.Get(ctx.time)
+    indices = pv.GetIndices(ctx.time) if pv.IsIndexed() else None
+    if value is None or indices is None:
+        return value
+    values, idx = np.asarray(value), np.asarray(indices, dtype=np.int64)
+    if len(idx) and (idx.min() < 0 or idx.max() >= len(values)):
+        ctx.warn(f"primvar:{name}", pv.GetAttr().GetPrim(),
+                 f"primvar '{name}' has indices outside its {len(values)} values; ignored")
+        return None
+    return values[idx]
 
 
 def _array(value, width: int | None = None) -> np.ndarray | None:
@@ -136,6 +158,14 @@ def mesh_arrays(ctx: Context, prim: Usd.Prim, st_name: str = "st") -> MeshArrays
     if scheme != UsdGeom.Tokens.none:
         ctx.warn("subdivision", prim, f"subdivisionScheme '{scheme}' is not subdivided: the control cage renders")
         smooth = normals is None
+    posed = skinning.pose(ctx, prim, points)
+    if posed is not None:  # UsdSkel: the points at the frame, in the mesh's space
+        points = posed.points
+        if normals is not None and posed.linear is not None and normals.values.shape[1] == 3:
+            normals = Primvar(normals.values @ np.linalg.inv(posed.linear), normals.interpolation)
+        elif normals is not None and posed.skinned:
+            normals, smooth = None, True
+    displacement_warning(ctx, prim)
     holes = mesh.GetHoleIndicesAttr().Get(ctx.time)
     return MeshArrays(
         points=points, counts=counts, indices=indices,
@@ -143,6 +173,23 @@ def mesh_arrays(ctx: Context, prim: Usd.Prim, st_name: str = "st") -> MeshArrays
         holes=np.asarray(holes if holes else [], dtype=np.int64),
         normals=normals, st=st_primvar(ctx, prim, st_name), color=color_primvar(ctx, prim), smooth=smooth,
     )
+
+
+def displacement_warning(ctx: Context, prim: Usd.Prim) -> None:
+    """Warn (grouped per stage) when the material bound to ``prim`` displaces its surface: the
+    reader renders the undisplaced surface."""
+    mat = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()[0]
+    if not mat:
+        return
+    output = mat.GetDisplacementOutput()
+    source = output.GetConnectedSources()[0] if output else []
+    displaced = bool(source)
+    shader = mat.ComputeSurfaceSource()[0]
+    if not displaced and shader:
+        value = shader.GetInput("displacement")
+        displaced = bool(value) and (value.HasConnectedSource() or bool(value.Get()))
+    if displaced:
+        ctx.warn("displacement", prim, "displacement is not supported: the undisplaced surface renders")
 
 
 def material_subsets(prim: Usd.Prim) -> list[tuple[np.ndarray, Usd.Prim]]:
@@ -364,6 +411,7 @@ def _disk(r: float, z: float, up: bool) -> MeshArrays:
 def implicit_arrays(ctx: Context, prim: Usd.Prim) -> list[MeshArrays]:
     """Tessellations of ``Cube``, ``Cylinder``, ``Cone``, ``Capsule``, ``Plane`` and a ``Sphere``
     that cannot be Mitsuba's analytic sphere, in local space; smooth pieces get smooth normals."""
+    displacement_warning(ctx, prim)
     t = ctx.time
     kind = prim.GetTypeName()
     axis = str(_get(prim, "axis", t, "Z"))
@@ -416,6 +464,7 @@ def implicit_arrays(ctx: Context, prim: Usd.Prim) -> list[MeshArrays]:
 
 def sphere_dict(ctx: Context, prim: Usd.Prim, matrix: np.ndarray) -> dict | None:
     """Mitsuba's analytic sphere when ``matrix`` is a similarity; ``None`` otherwise."""
+    displacement_warning(ctx, prim)
     scale, similar = uniform_scale(matrix)
     if not similar:
         return None

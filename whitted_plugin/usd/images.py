@@ -8,9 +8,20 @@ with unassociated alpha keep it unassociated, as Mitsuba reads them). Single-cha
 R = G = B. Mitsuba's own conversion evaluates the sRGB curve by a rational approximation (relative
 error about 2e-7); this module uses the exact curve, so 8-bit values may differ from Mitsuba's by
 a few float32 ulps (under 1e-6), EXR values not at all.
+
+Images are found through USD's asset resolver, so a texture packaged in a ``.usdz`` (resolved path
+``/a/b.usdz[textures/c.png]``, which is not a file) or served by another resolver reads as a plain
+file does: :func:`asset_exists` says whether the resolver can open a resolved path, and
+:func:`read_rgba` takes any resolved path. A plain file is decoded where it lies; anything else is
+read into memory through ``Ar.GetResolver().OpenAsset`` and decoded from a temporary copy (the
+Python binding of OpenImageIO 3.0 has no in-memory ``IOProxy``), removed as soon as it is decoded.
 """
 
 from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -23,9 +34,53 @@ class ImageError(ValueError):
     """An image cannot be read; the message says why (one line)."""
 
 
+def asset_exists(resolved: str) -> bool:
+    """Whether ``resolved`` (an ``Sdf.AssetPath``'s ``resolvedPath``) is a file, or an asset USD's
+    resolver can open (a file inside a ``.usdz`` package, say)."""
+    if not resolved:
+        return False
+    return Path(resolved).is_file() or _open_asset(resolved) is not None
+
+
+def read_asset(resolved: str) -> bytes:
+    """The bytes of the asset at ``resolved``, read through USD's resolver; :class:`ImageError`
+    when it cannot be opened."""
+    asset = _open_asset(resolved)
+    if asset is None:
+        raise ImageError(f"USD's asset resolver cannot open '{resolved}'")
+    data = asset.GetBuffer()
+    if data is None:
+        raise ImageError(f"USD's asset resolver cannot read '{resolved}'")
+    return bytes(data)
+
+
+def _open_asset(resolved: str):
+    from pxr import Ar
+
+    try:
+        return Ar.GetResolver().OpenAsset(Ar.ResolvedPath(str(resolved)))
+    except Exception:  # a resolver plugin may raise anything: read as "cannot open"
+        return None
+
+
 def read_rgba(path: str, linearize: bool) -> tuple[np.ndarray, bool]:
-    """The image at ``path`` as float32 RGBA, shape (height, width, 4), and whether the file is
-    sRGB-encoded. With ``linearize`` an encoded file is decoded to linear values."""
+    """The image at ``path`` (a file, or any path USD's resolver resolved, such as a texture inside
+    a ``.usdz``) as float32 RGBA, shape (height, width, 4), and whether the file is sRGB-encoded.
+    With ``linearize`` an encoded file is decoded to linear values."""
+    if Path(path).is_file():
+        return _read_file(str(path), linearize)
+    data = read_asset(path)
+    inner = str(path).rstrip("]").rsplit("[", 1)[-1]  # the packaged file's name gives the format
+    fd, tmp = tempfile.mkstemp(prefix="whitted-asset-", suffix=Path(inner).suffix)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        return _read_file(tmp, linearize)
+    finally:
+        os.unlink(tmp)
+
+
+def _read_file(path: str, linearize: bool) -> tuple[np.ndarray, bool]:
     import OpenImageIO as oiio
 
     config = oiio.ImageSpec()

@@ -1,13 +1,21 @@
-"""Lights: UsdLux to Mitsuba emitters, in the units of the UsdLux clarification proposal.
+"""Lights: UsdLux to Mitsuba emitters, in the units of the UsdLux clarification proposal, with
+the conventions the DCCs' files rely on where the proposal gives them no power.
 
 Emitted radiance is L = intensity x 2^exposure x color (x the blackbody colour when
 ``enableColorTemperature``); with ``normalize`` on, area lights divide L by their world-space
-area. ``SphereLight`` with ``treatAsPoint`` (or radius 0) becomes a ``point`` light of the same
-radiant intensity as the sphere it stands for (normalized: flux pi I 2^E, so I 2^E / 4 W/sr; not
-normalized: L pi r^2), and a ``spot`` when ``ShapingAPI`` narrows its cone. A ``DistantLight``
-gives irradiance E = L when normalized, else L times its solid angle 2 pi (1 - cos(angle / 2)).
-Lights emit along their local -Z. Attribute names without the ``inputs:`` prefix (files written
-before UsdLux 21.05) are read when the prefixed one is not authored.
+area. ``SphereLight`` with ``treatAsPoint`` (or radius 0) becomes a ``point`` light, a ``spot``
+when ``ShapingAPI`` narrows its cone: normalized, of the sphere's flux pi I 2^E, so I 2^E / 4 W/sr;
+not normalized, of radiant intensity L W/sr, as Arnold and Houdini read a point light (Maya writes
+``treatAsPoint = 1``, radius 0, no normalize, for which the sphere's L pi r^2 would be nothing).
+A ``DistantLight``'s L is the irradiance of a surface facing it, normalized or not (Arnold and
+Blender's importer; the proposal's unnormalized sun disk of radiance L would give 7e-5 L).
+Files from Blender's own exporter (root layer ``doc`` "Blender v...") are read as Blender reads
+them back, which is what Cycles renders: without ``normalize`` (Blender 3.x) intensity is watts /
+100, read as the normalized light of those watts (intensity 100 I / pi); a sun with ``normalize``
+(Blender 4 and later) carries strength / 4, read as irradiance 4 I; the 6500 K colour temperature
+the exporter enables on every light is ignored. A light that comes out with no power is not built: a
+warning names it. Lights emit along their local -Z. Attribute names without the ``inputs:``
+prefix (files written before UsdLux 21.05) are read when the prefixed one is not authored.
 """
 
 from __future__ import annotations
@@ -48,12 +56,50 @@ def radiance(ctx: Context, prim: Usd.Prim) -> np.ndarray:
     color = np.array(light_input(prim, "color", t, (1.0, 1.0, 1.0)), dtype=np.float64)
     if bool(light_input(prim, "enableColorTemperature", t, False)):
         kelvin = float(light_input(prim, "colorTemperature", t, 6500.0))
-        color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(kelvin))
+        # Blender's exporter enables 6500 K on every light, and its importer (Cycles) ignores it.
+        if not (kelvin == 6500.0 and written_by_blender(ctx)):
+            color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(kelvin))
     return intensity * 2.0 ** exposure * color
 
 
 def _normalize(prim, ctx) -> bool:
     return bool(light_input(prim, "normalize", ctx.time, False))
+
+
+BLENDER_WATTS = 100.0 / math.pi  # Blender < 4 wrote watts / 100; normalized intensity is watts / pi
+BLENDER_SUN = 4.0  # Blender >= 4 writes a sun's strength (its irradiance) / 4; its importer multiplies by 4
+
+
+def written_by_blender(ctx: Context) -> bool:
+    """Whether Blender's own USD exporter wrote the stage (its root layer's ``doc`` is "Blender v...")."""
+    return (ctx.stage.GetRootLayer().documentation or "").startswith("Blender v")
+
+
+def _blender_legacy(ctx: Context, prim: Usd.Prim) -> bool:
+    """Whether ``prim`` is a light Blender wrote before it authored ``normalize`` (Blender 3.x)."""
+    authored = any(prim.GetAttribute(n).HasAuthoredValue() for n in ("inputs:normalize", "normalize"))
+    return written_by_blender(ctx) and not authored
+
+
+def _note_once(ctx: Context, message: str) -> None:
+    if message not in ctx.report.notes:
+        ctx.report.note(message)
+
+
+def _power(kind: str, d: dict) -> np.ndarray | None:
+    """The spectrum that carries a built emitter's power, or ``None`` where there is none to check."""
+    if kind == "shape":
+        d = d.get("emitter", {})
+    if d.get("type") == "envmap" and getattr(d.get("bitmap"), "pixels", None) is not None:
+        # A textured dome carries its power in its (already scaled) pixels: an all-black one has none
+        # (Blender writes its world as a dome of intensity 0 with a texture), and Mitsuba's envmap
+        # sampling would divide by its zero integral.
+        pixels = np.asarray(d["bitmap"].pixels, dtype=np.float64)
+        return pixels.reshape(-1, pixels.shape[-1])[:, :3].max(axis=0) if pixels.size else np.zeros(3)
+    for key in ("intensity", "irradiance", "radiance"):
+        if isinstance(d.get(key), dict) and "value" in d[key]:
+            return np.asarray(d[key]["value"], dtype=np.float64)
+    return None
 
 
 def _spectrum(v: np.ndarray) -> dict:
@@ -71,21 +117,50 @@ def is_light(prim: Usd.Prim) -> bool:
 
 def translate_light(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
     """Mitsuba emitters (or emissive shapes) for a UsdLux light prim, as (kind, plain dictionary):
-    kind "emitter", "shape" or "environment" (see :class:`~.specs.LightSpec`)."""
+    kind "emitter", "shape" or "environment" (see :class:`~.specs.LightSpec`). A light of zero (or
+    not finite) power is dropped with a warning naming it."""
+    out = []
+    for kind, d in _translate(ctx, prim):
+        power = _power(kind, d)
+        if power is not None and not (np.all(np.isfinite(power)) and np.any(power > 0)):
+            what = "no power" if np.all(np.isfinite(power)) else "a power that is not finite"
+            ctx.warn("light", prim, f"{prim.GetTypeName()} has {what} (intensity x 2^exposure x color = "
+                                    f"{_triple(radiance(ctx, prim))}); not built")
+            continue
+        out.append((kind, d))
+    return out
+
+
+def _triple(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(c):.4g}" for c in v) + ")"
+
+
+def _translate(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
     kind = prim.GetTypeName()
     t = ctx.time
     world = ctx.world(prim)
     L = radiance(ctx, prim)
     scale, similar = uniform_scale(world)
+    watts = kind in ("SphereLight", "RectLight", "DiskLight", "CylinderLight") and _blender_legacy(ctx, prim)
+    if watts:
+        _note_once(ctx, "lights written by Blender without normalize (Blender 3.x: watts / 100) are read as "
+                        "those watts, as Cycles renders them")
+        L = L * BLENDER_WATTS
+    normalized = watts or _normalize(prim, ctx)
     if kind == "SphereLight":
         r = float(light_input(prim, "radius", t, 0.5)) * scale
-        point = bool(prim.GetAttribute("treatAsPoint").Get()) if prim.HasAttribute("treatAsPoint") else False
+        point = bool(prim.GetAttribute("treatAsPoint").Get(t)) if prim.HasAttribute("treatAsPoint") else False
         shaped = prim.HasAPI(UsdLux.ShapingAPI) or prim.HasAttribute("inputs:shaping:cone:angle") \
             or prim.HasAttribute("shaping:cone:angle")
         cone = float(light_input(prim, "shaping:cone:angle", t, 180.0))
-        # Normalized: flux pi I, and a point of flux Phi has intensity Phi / (4 pi). Else the sphere's
-        # radiant intensity, L pi r^2.
-        intensity = L / 4.0 if _normalize(prim, ctx) else L * math.pi * r * r
+        # Normalized: flux pi I, and a point of flux Phi has intensity Phi / (4 pi). A point not
+        # normalized: L W/sr (Arnold's and Houdini's point light). Else the sphere's L pi r^2.
+        if normalized:
+            intensity = L / 4.0
+        elif point or r <= 0:
+            intensity = L
+        else:
+            intensity = L * math.pi * r * r
         if shaped and cone < 90.0:
             softness = float(min(max(light_input(prim, "shaping:cone:softness", t, 0.0), 0.0), 1.0))
             frame = rigid(world) @ TURN_Z_TO_MINUS_Z
@@ -100,20 +175,18 @@ def translate_light(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
         if shaped and cone < 180.0:
             ctx.warn("light", prim, f"a cone of {cone} degrees is wider than a spot light's 90: a point light renders")
         if point or r <= 0:
-            if not np.any(intensity > 0):
-                ctx.warn("light", prim, "zero-area SphereLight without normalize emits nothing; skipped")
-                return []
             return [("emitter", {"type": "point", "intensity": _spectrum(intensity),
                                  "position": world[:3, 3].tolist()})]
         if not similar:
             ctx.warn("light", prim, "non-uniform scale on a SphereLight: its mean scale is used")
-        Le = L / (4 * math.pi * r * r) if _normalize(prim, ctx) else L
+        Le = L / (4 * math.pi * r * r) if normalized else L
         return [("shape", {"type": "sphere", "center": world[:3, 3].tolist(), "radius": r,
                            "emitter": {"type": "area", "radiance": _spectrum(Le)}})]
     if kind == "DistantLight":
-        angle = float(light_input(prim, "angle", t, 0.53))
-        solid_angle = 2 * math.pi * (1 - math.cos(math.radians(angle) / 2))
-        E = L if _normalize(prim, ctx) or angle <= 0 else L * solid_angle
+        E = L  # the irradiance facing it, whatever normalize and angle say (see the module docstring)
+        if written_by_blender(ctx) and not _blender_legacy(ctx, prim):
+            _note_once(ctx, "suns written by Blender (strength / 4) are read at 4 x intensity, as Blender reads them")
+            E = L * BLENDER_SUN
         direction = -world[:3, 2]
         n = np.linalg.norm(direction)
         if not n > 0:
@@ -122,14 +195,14 @@ def translate_light(ctx: Context, prim: Usd.Prim) -> list[tuple[str, dict]]:
         return [("emitter", {"type": "directional", "irradiance": _spectrum(E),
                              "direction": (direction / n).tolist()})]
     if kind in ("RectLight", "DiskLight", "CylinderLight"):
-        return _area_light(ctx, prim, kind, world, L)
+        return _area_light(ctx, prim, kind, world, L, normalized)
     if kind in ("DomeLight", "DomeLight_1"):
         return _dome(ctx, prim, kind, world, L)
     ctx.warn("light", prim, f"light type '{kind}' is not supported; skipped")
     return []
 
 
-def _area_light(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
+def _area_light(ctx, prim, kind, world, L, normalized: bool) -> list[tuple[str, dict]]:
     t = ctx.time
     ax = [float(np.linalg.norm(world[:3, i])) for i in range(3)]
     frame = rigid(world)
@@ -160,19 +233,32 @@ def _area_light(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
         return []
     if prim.HasAPI(UsdLux.ShapingAPI):
         ctx.warn("light", prim, f"ShapingAPI on a {kind} is ignored")
-    Le = L / area if _normalize(prim, ctx) else L
+    Le = L / area if normalized else L
     shape["emitter"] = {"type": "area", "radiance": _spectrum(Le)}
     return [("shape", shape)]
+
+
+def dome_pole(ctx: Context, prim: Usd.Prim, kind: str) -> str:
+    """The axis ("Y" or "Z") the dome's latlong pole lies on before its transform, by the USD rule:
+    ``poleAxis`` where authored (or a ``DomeLight_1``'s fallback "scene": the stage's up axis),
+    else +Y (a ``DomeLight``'s fixed orientation, whatever the stage's up axis)."""
+    attr = prim.GetAttribute("poleAxis")
+    pole = str(attr.Get()) if attr and (attr.HasAuthoredValue() or kind == "DomeLight_1") else "Y"
+    if pole == "scene":
+        pole = ctx.up_axis
+    if pole not in ("Y", "Z"):
+        ctx.warn("light", prim, f"poleAxis '{pole}' is not Y or Z; the pole is +Y")
+        pole = "Y"
+    return pole
 
 
 def _dome(ctx, prim, kind, world, L) -> list[tuple[str, dict]]:
     frame = rigid(world)
     frame[:3, 3] = 0
-    if kind == "DomeLight_1":
-        pole = str(prim.GetAttribute("poleAxis").Get() or "scene") if prim.HasAttribute("poleAxis") else "scene"
-        if pole == "Z" or (pole == "scene" and ctx.up_axis == "Z"):
-            # The latlong map's pole is its local +Y: turn it onto +Z (rotate +90 degrees about X).
-            frame = frame @ np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+    if dome_pole(ctx, prim, kind) == "Z":
+        # The latlong map's pole is its local +Y: turn it onto +Z (rotate +90 degrees about X).
+        # Mitsuba's envmap and USD's latlong (OpenEXR's) agree otherwise: pole +Y, centre +Z, +X at u = 1/4.
+        frame = frame @ np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
     tex = light_input(prim, "texture:file", ctx.time, None)
     fmt = str(light_input(prim, "texture:format", ctx.time, "automatic"))
     if isinstance(tex, Sdf.AssetPath) and tex.path:
@@ -203,4 +289,7 @@ def mesh_light_radiance(ctx: Context, prim: Usd.Prim, area: float) -> dict | Non
             ctx.warn("light", prim, "mesh light has zero area; skipped")
             return None
         L = L / area
+    if not (np.all(np.isfinite(L)) and np.any(L > 0)):
+        ctx.warn("light", prim, f"mesh light has no power (radiance {_triple(L)}); not built")
+        return None
     return _spectrum(L)

@@ -386,11 +386,12 @@ class CameraSpec:
     ``to_world`` is the Mitsuba sensor frame in metres (it looks down its +Z, +X to the image's
     left); the default camera also keeps its ``look_at`` (origin, target, up) so that the builder
     gives Mitsuba the same call. ``fov`` is in degrees along ``fov_axis`` (perspective);
-    ``principal_point`` the offsets as fractions of the film (+x right, +y down).
+    ``principal_point`` the offsets as fractions of the film (+x right, +y down); ``ranges`` the
+    ``equirectangular`` sensor's (name, degrees) pairs, ``longitude_min`` and so on.
     """
 
     prim: str | None
-    projection: str  # "perspective" | "orthographic"
+    projection: str  # "perspective" | "orthographic" | "equirectangular"
     to_world: Matrix
     near_clip: float
     far_clip: float
@@ -399,7 +400,11 @@ class CameraSpec:
     fov: float | None = None
     fov_axis: str | None = None
     principal_point: tuple[float, float] | None = None
+    ranges: tuple[tuple[str, float], ...] = ()
     look_at: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
+    aperture_radius: float = 0.0  # thin lens, metres (0: a pinhole)
+    focus_distance: float = 0.0  # metres, with a thin lens
+    shutter: tuple[float, float] = (0.0, 0.0)  # open, close, in time codes relative to the frame
 
     @property
     def resolution(self) -> tuple[int, int]:
@@ -412,6 +417,12 @@ class CameraSpec:
             out.update(fov=self.fov, fov_axis=self.fov_axis)
         if self.principal_point is not None:
             out["principal_point"] = list(self.principal_point)
+        if self.ranges:
+            out["ranges"] = dict(self.ranges)
+        if self.aperture_radius > 0:
+            out.update(aperture_radius=self.aperture_radius, focus_distance=self.focus_distance)
+        if self.shutter[1] > self.shutter[0]:
+            out["shutter"] = list(self.shutter)
         return out
 
 
@@ -436,6 +447,7 @@ class StageSpec:
     integrator: dict
     spp: int
     report: Report = field(compare=False, repr=False)
+    motion: Any = field(default=None, compare=False, repr=False)  # a usd.motion.MotionSpec, None: static
 
     # --- views ---------------------------------------------------------------------------------
 

@@ -4,10 +4,18 @@ The reader keeps the stage's axes (Mitsuba has no preferred up direction) and sc
 position by ``metersPerUnit``, so a scene authored in centimetres and Z-up renders the same image,
 light falloff included, as the same scene in metres and Y-up. The up axis matters only where a
 convention depends on it: the default camera and a ``DomeLight_1`` whose ``poleAxis`` is "scene".
+
+The time read (:func:`default_time`) is the ``--frame`` asked for, else the stage's
+``startTimeCode`` when its root layer authors a time range, else the earliest time sample of any
+attribute of the stage (cameras, transforms, points and the rest), else the default time. usdview
+reads a stage without a range at time 0, which shows the same thing whenever no sample lies before
+0 (USD holds the first sample's value before it); files whose samples start at 1 or 1001 (Maya and
+Solaris exports) thus read their first frame, not the default values they also carry.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -95,15 +103,37 @@ def make_context(path: Path, stage: Usd.Stage, frame: float | None, report: Repo
     if up not in ("Y", "Z"):
         report.warn("stage", "/", f"upAxis {up!r} is not 'Y' or 'Z'; treated as 'Y'")
         up = "Y"
-    if frame is not None:
-        time = Usd.TimeCode(float(frame))
-    elif stage.HasAuthoredTimeCodeRange():
-        time = Usd.TimeCode(stage.GetStartTimeCode())
-    else:
-        time = Usd.TimeCode.Default()
+    time = Usd.TimeCode(float(frame)) if frame is not None else default_time(stage)
     for err in _composition_errors(stage):
         report.warn("composition", err[0], err[1])
     return Context(path, stage, time, mpu, up, report)
+
+
+SAMPLED = (Usd.ResolveInfoSourceTimeSamples, Usd.ResolveInfoSourceValueClips, Usd.ResolveInfoSourceSpline)
+
+
+def default_time(stage: Usd.Stage) -> Usd.TimeCode:
+    """The time to read when none is asked for: the authored start time code, else the earliest
+    time sample (:func:`earliest_time_sample`), else the default time."""
+    if stage.HasAuthoredTimeCodeRange():
+        return Usd.TimeCode(stage.GetStartTimeCode())
+    first = earliest_time_sample(stage)
+    return Usd.TimeCode.Default() if first is None else Usd.TimeCode(first)
+
+
+def earliest_time_sample(stage: Usd.Stage) -> float | None:
+    """The earliest time sample of any attribute on the stage's prims and its instance prototypes
+    (each prototype once, however many instances share it), or ``None`` when nothing is sampled."""
+    first = None
+    prims = (p for root in [stage.GetPseudoRoot(), *stage.GetPrototypes()] for p in Usd.PrimRange(root))
+    for prim in prims:
+        for attr in prim.GetAuthoredAttributes():  # only authored opinions can be time samples
+            if attr.GetResolveInfo().GetSource() not in SAMPLED:
+                continue
+            bracket = attr.GetBracketingTimeSamples(-math.inf)
+            if bracket and (first is None or bracket[0] < first):
+                first = float(bracket[0])
+    return first
 
 
 def _composition_errors(stage: Usd.Stage) -> list[tuple[str, str]]:

@@ -1,0 +1,114 @@
+"""Glossy and translucent rays (``glossy_depth``, ``glossy_samples``) against Mitsuba's ``path``."""
+
+from __future__ import annotations
+
+import mitsuba as mi
+import numpy as np
+import pytest
+
+from whitted_plugin import reference
+from whitted_plugin.integrators.glossy import GLOSSY, HONOURS_TYPES, spawns_glossy
+
+from .reference_scenes import sidak_z_test
+
+
+def rough_scene(integrator: dict, wrap: bool = False, res=(30, 12)) -> mi.Scene:
+    """:func:`whitted_plugin.reference.glossy_scene` (rough conductor, dielectric and plastic; point,
+    area and environment light) with ``integrator``; ``wrap``: the BSDFs in the glossy wrapper (for path)."""
+    scene = reference.with_integrator(reference.glossy_scene(*res), integrator)
+    return mi.load_dict(reference.whittedize(scene, glossy=True) if wrap else scene)
+
+
+def moments(scene: mi.Scene, nested: dict, spp: int, seed: int):
+    img = np.array(mi.render(scene, spp=spp, seed=seed, integrator=mi.load_dict({"type": "moment", "nested": nested})))
+    mean = img[..., 3:6]
+    return mean, np.maximum(img[..., 6:9] - mean**2, 0.0)
+
+
+def test_glossy_rays_match_path_on_rough_conductor_dielectric_and_plastic():
+    """Whitted's glossy rays (MIS with the shadow rays) against path with the wrapper sampling the same
+    lobes (glossy_depth >= max_depth: every hit of both samples its glossy lobes); both are noisy,
+    so the Z-test uses both variances."""
+    D, spp_w, spp_p = 3, 160, 4096
+    whitted = {"type": "whitted", "max_depth": D, "glossy_depth": D, "glossy_samples": 4}
+    path = {"type": "path", "max_depth": D + 1, "rr_depth": 100}
+    mw, vw = moments(rough_scene(whitted), whitted, spp_w, seed=3)
+    mp, vp = moments(rough_scene(path, wrap=True), path, spp_p, seed=1)
+    rel_mean = abs(mw.mean() - mp.mean()) / mp.mean()
+    assert rel_mean < 5e-3, f"mean differs by {rel_mean:.3%}"
+    # sidak_z_test's z = |mean - ref| sqrt(spp / var): with var = vp + vw spp_p / spp_w it is the two-sample z;
+    # the last term stands for float rounding (1e-5 of the mean), where both see the sky alone (variance ~0).
+    var = vp + vw * (spp_p / spp_w) + spp_p * (1e-5 * mp) ** 2
+    # path reaches a light through the dielectric's inner glossy bounces as a rare event: pixel-channels
+    # where it has fewer than 30 contributing samples are not Z-tested (sidak_z_test's min_hits).
+    passed, p, n, _ = sidak_z_test(mp, var, mw, spp_p, min_hits=30.0)
+    assert n > 0.5 * mp.size
+    assert passed, f"per-pixel Z-test failed: Sidak-corrected p = {p:.3g} over {n} pixel-channels"
+
+
+def test_rough_metal_reflects_the_scene_only_with_glossy_rays():
+    """Without glossy rays the rough metal shows only the highlights of the lights; with them it
+    reflects the lit floor (and the other spheres), so it is brighter and no longer black elsewhere."""
+    def render(depth):
+        scene = rough_scene({"type": "whitted", "max_depth": 3, "glossy_depth": depth})
+        return np.array(mi.render(scene, spp=4, seed=0))[..., :3]
+    off, on = render(0), render(2)
+    metal = np.s_[3:, 20:]  # the conductor's third of the frame, below the horizon
+    assert on[metal].mean() > 1.2 * off[metal].mean()
+
+
+def test_same_seed_gives_the_same_image_bit_for_bit_and_another_seed_another():
+    scene = rough_scene({"type": "whitted", "max_depth": 3, "glossy_depth": 2}, res=(12, 6))
+    a, b, c = (np.array(mi.render(scene, spp=2, seed=s)) for s in (5, 5, 6))
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_glossy_depth_defaults_to_on_in_physical_and_off_in_classic():
+    def render(**kw):
+        return np.array(mi.render(rough_scene({"type": "whitted", "max_depth": 3, **kw}, res=(12, 6)), spp=1))
+    assert np.array_equal(render(shading="classic"), render(shading="classic", glossy_depth=0))
+    assert np.array_equal(render(), render(glossy_depth=2))
+    assert not np.array_equal(render(), render(glossy_depth=0))
+
+
+def _frame(n: int):
+    import drjit as dr
+
+    si = dr.zeros(mi.SurfaceInteraction3f, n)
+    si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+    si.n = mi.Vector3f(0, 0, 1)
+    si.wi = dr.normalize(mi.Vector3f(0.3, 0.1, 0.9))
+    si.uv = mi.Point2f(0.5)
+    return si
+
+
+def _glossy_only(bsdf: mi.BSDF, n: int = 256) -> bool:
+    """Whether a glossy-only context samples only glossy lobes and evaluates only those."""
+    rng = mi.PCG32(n)
+    si = _frame(n)
+    ctx = mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY)
+    bs, _ = bsdf.sample(ctx, si, rng.next_float32(), mi.Point2f(rng.next_float32(), rng.next_float32()))
+    sampled = np.broadcast_to(np.array(bs.sampled_type), (n,))[np.broadcast_to(np.array(bs.pdf), (n,)) > 0]
+    rest = mi.BSDFContext(mi.TransportMode.Radiance, int(mi.BSDFFlags.All) & ~GLOSSY)
+    f_all, f_g, f_rest = (np.array(bsdf.eval(c, si, bs.wo)) for c in (mi.BSDFContext(), ctx, rest))
+    return bool(np.all(sampled & GLOSSY) and np.allclose(f_all, f_g + f_rest, rtol=1e-5, atol=1e-6))
+
+
+@pytest.mark.parametrize("bsdf", [
+    {"type": "roughconductor"}, {"type": "roughdielectric"}, {"type": "roughplastic"},
+    {"type": "twosided", "bsdf": {"type": "roughconductor"}},
+    {"type": "blendbsdf", "weight": 0.5, "bsdf_0": {"type": "diffuse"}, "bsdf_1": {"type": "roughconductor"}},
+])
+def test_the_bsdfs_that_spawn_glossy_rays_sample_and_evaluate_their_glossy_lobes_alone(bsdf):
+    b = mi.load_dict(bsdf)
+    assert b.class_name() in HONOURS_TYPES and spawns_glossy(b)
+    assert _glossy_only(b)
+
+
+def test_principled_ignores_the_lobe_types_so_it_spawns_no_glossy_rays():
+    b = mi.load_dict({"type": "principled", "roughness": 0.3, "spec_trans": 0.5})
+    assert not _glossy_only(b)
+    assert not spawns_glossy(b)
+    assert not spawns_glossy(mi.load_dict({"type": "blendbsdf", "weight": 0.5, "bsdf_0": {"type": "diffuse"},
+                                            "bsdf_1": {"type": "principled"}}))

@@ -1,0 +1,1 @@
+"""The project's Mitsuba sensors (Mitsuba 3 has no panoramic camera): :mod:`.equirectangular`."""
