@@ -1,9 +1,35 @@
-"""Reading the add-on's renders back (OpenImageIO) and comparing them."""
+"""Running Blender jobs, reading the add-on's renders back (OpenImageIO) and comparing them."""
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import OpenImageIO as oiio
+
+JOBS = Path(__file__).with_name("jobs.py")
+
+
+def run_job(job: str, out: Path, zip_path: Path, env: dict | None = None, script: Path = JOBS) -> dict:
+    """Run ``script JOB OUT ZIP`` (a job module: ``jobs.py`` or one of its siblings) in Blender with a
+    throw-away user folder; returns its ``JOB.json`` with the log and the output folder."""
+    user = out / "blender_user"
+    environ = {**os.environ, "BLENDER_USER_RESOURCES": str(user), **(env or {})}
+    environ.pop("PYTHONPATH", None)  # the add-on must find the whitted_plugin it bundles
+    proc = subprocess.run([sys.executable, str(script), job, str(out), str(zip_path)], env=environ,
+                          capture_output=True, text=True, timeout=600)
+    (out / f"{job}.log").write_text(proc.stdout + proc.stderr)
+    result_file = out / f"{job}.json"
+    assert result_file.exists(), f"job {job} died (exit {proc.returncode}):\n{(proc.stdout + proc.stderr)[-3000:]}"
+    result = json.loads(result_file.read_text())
+    assert "job_error" not in result, result["job_error"]
+    result["_log"] = proc.stdout + proc.stderr
+    result["_out"] = str(out)
+    return result
 
 
 def read_exr(path) -> dict[str, np.ndarray]:

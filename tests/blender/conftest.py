@@ -7,17 +7,15 @@ Mitsuba variant) never meets the test process's.
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+from blender_helpers import run_job
 
 ROOT = Path(__file__).resolve().parents[2]
-JOBS = Path(__file__).with_name("jobs.py")
 
 pytest.importorskip("bpy", reason="the Blender tests need the bpy module")
 
@@ -31,22 +29,6 @@ def addon_zip(tmp_path_factory) -> Path:
     path = Path(proc.stdout.strip().splitlines()[-1])
     assert zipfile.is_zipfile(path)
     return path
-
-
-def run_job(job: str, out: Path, zip_path: Path, env: dict | None = None) -> dict:
-    user = out / "blender_user"
-    environ = {**os.environ, "BLENDER_USER_RESOURCES": str(user), **(env or {})}
-    environ.pop("PYTHONPATH", None)  # the add-on must find the whitted_plugin it bundles
-    proc = subprocess.run([sys.executable, str(JOBS), job, str(out), str(zip_path)], env=environ,
-                          capture_output=True, text=True, timeout=600)
-    (out / f"{job}.log").write_text(proc.stdout + proc.stderr)
-    result_file = out / f"{job}.json"
-    assert result_file.exists(), f"job {job} died (exit {proc.returncode}):\n{(proc.stdout + proc.stderr)[-3000:]}"
-    result = json.loads(result_file.read_text())
-    assert "job_error" not in result, result["job_error"]
-    result["_log"] = proc.stdout + proc.stderr
-    result["_out"] = str(out)
-    return result
 
 
 @pytest.fixture(scope="session")

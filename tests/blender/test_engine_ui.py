@@ -3,15 +3,11 @@ passes against closed forms, Film > Transparent against Cycles, the reports, the
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from blender_helpers import layer, read_exr
+from blender_helpers import layer, read_exr, run_job
 
 JOB = Path(__file__).with_name("jobs_engine.py")
 SKIPPED = {"DATA_PT_light", "NODE_DATA_PT_light"}  # the generic Light panels (they draw the type alone)
@@ -19,18 +15,8 @@ SKIPPED = {"DATA_PT_light", "NODE_DATA_PT_light"}  # the generic Light panels (t
 
 @pytest.fixture(scope="session")
 def engine_job(addon_zip, tmp_path_factory) -> dict:
-    """As conftest's run_job, for this job's own script."""
-    out = tmp_path_factory.mktemp("engine")
-    environ = {**os.environ, "BLENDER_USER_RESOURCES": str(out / "blender_user")}
-    environ.pop("PYTHONPATH", None)  # the add-on must find the whitted_plugin it bundles
-    proc = subprocess.run([sys.executable, str(JOB), "engine", str(out), str(addon_zip)], env=environ,
-                          capture_output=True, text=True, timeout=600)
-    (out / "engine.log").write_text(proc.stdout + proc.stderr)
-    result_file = out / "engine.json"
-    assert result_file.exists(), f"the job died (exit {proc.returncode}):\n{(proc.stdout + proc.stderr)[-3000:]}"
-    result = json.loads(result_file.read_text())
-    assert "job_error" not in result, result["job_error"]
-    result["_log"], result["_out"] = proc.stdout + proc.stderr, out
+    result = run_job("engine", tmp_path_factory.mktemp("engine"), addon_zip, script=JOB)
+    result["_out"] = Path(result["_out"])
     print(f"engine job: {result['total_seconds']:.1f} s in Blender ({result['timings']})")
     return result
 

@@ -3,14 +3,10 @@ panoramic cameras, spot blend, and the export's notes (one Blender job, ``jobs_e
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from blender_helpers import layer, mean_relative_error, read_exr
+from blender_helpers import layer, mean_relative_error, read_exr, run_job
 
 JOB = Path(__file__).with_name("jobs_export.py")
 # Image means against Cycles (the issue's bar); the per-pixel error bounds catch a misplaced
@@ -24,17 +20,8 @@ PIXEL_TOLERANCE = {"instances": 0.05, "hdri_a": 0.08, "hdri_b": 0.08, "ortho": 0
 @pytest.fixture(scope="module")
 def export_job(addon_zip, tmp_path_factory) -> dict:
     """Install the add-on in a throw-away user folder and run ``jobs_export.py`` in Blender."""
-    out = tmp_path_factory.mktemp("export_scenes")
-    environ = {**os.environ, "BLENDER_USER_RESOURCES": str(out / "blender_user")}
-    environ.pop("PYTHONPATH", None)  # the add-on must find the whitted_plugin it bundles
-    proc = subprocess.run([sys.executable, str(JOB), "export", str(out), str(addon_zip)], env=environ,
-                          capture_output=True, text=True, timeout=600)
-    (out / "export.log").write_text(proc.stdout + proc.stderr)
-    result_file = out / "export.json"
-    assert result_file.exists(), f"job died (exit {proc.returncode}):\n{(proc.stdout + proc.stderr)[-3000:]}"
-    result = json.loads(result_file.read_text())
-    assert "job_error" not in result, result["job_error"]
-    result["_out"] = out
+    result = run_job("export", tmp_path_factory.mktemp("export_scenes"), addon_zip, script=JOB)
+    result["_out"] = Path(result["_out"])
     return result
 
 

@@ -13,54 +13,16 @@ import math
 import mitsuba as mi
 import numpy as np
 import pytest
+from white_plane import PLANE, plane_points
 
 from whitted_plugin import usd
 
-N, G, HALF = 16, 4, 2.0  # pixels across a 4 m x 4 m window, grid cells per pixel side
+N, G = 16, 4  # pixels across the window, grid cells per pixel side
 
-PLANE = """
-def Camera "cam"
-{
-    token projection = "orthographic"
-    float horizontalAperture = 40
-    float verticalAperture = 40
-    float2 clippingRange = (0.01, 100)
-    double3 xformOp:translate = (0, 3, 0)
-    float xformOp:rotateX = -90
-    uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:rotateX"]
-}
-def Mesh "plane" (prepend apiSchemas = ["MaterialBindingAPI"])
-{
-    int[] faceVertexCounts = [4]
-    int[] faceVertexIndices = [0, 1, 2, 3]
-    point3f[] points = [(-3, 0, 3), (3, 0, 3), (3, 0, -3), (-3, 0, -3)]
-    uniform token subdivisionScheme = "none"
-    rel material:binding = </white>
-}
-def Material "white"
-{
-    token outputs:surface.connect = </white/s.outputs:surface>
-    color3f whitted:diffuse = (1, 1, 1)
-    color3f whitted:specular = (0, 0, 0)
-    def Shader "s"
-    {
-        uniform token info:id = "UsdPreviewSurface"
-        color3f inputs:diffuseColor = (1, 1, 1)
-        token outputs:surface
-    }
-}
-"""
 
 
 def _points() -> tuple[np.ndarray, np.ndarray]:
-    """World (x, z) of the G x G cell centres of each pixel, shape (N, N, G*G): image right +X, up -Z."""
-    c = -HALF + (np.arange(N * G) + 0.5) / (N * G) * 2 * HALF
-    x, z = np.meshgrid(c, c)
-
-    def cells(a):
-        return a.reshape(N, G, N, G).transpose(0, 2, 1, 3).reshape(N, N, G * G)
-
-    return cells(x), cells(z)
+    return plane_points(N, G)  # the G x G cell centres of each pixel
 
 
 def _irradiance(write_usda, light: str) -> np.ndarray:

@@ -11,57 +11,19 @@ import math
 import mitsuba as mi
 import numpy as np
 import pytest
+from white_plane import PLANE, plane_points
 
 from whitted_plugin import usd
 
-N = 32  # pixels across a 4 m x 4 m window centred on the origin
-HALF = 2.0
+N = 32  # pixels across the window
 
-PLANE = """
-def Camera "cam"
-{
-    token projection = "orthographic"
-    float horizontalAperture = 40
-    float verticalAperture = 40
-    float2 clippingRange = (0.01, 100)
-    double3 xformOp:translate = (0, 3, 0)
-    float xformOp:rotateX = -90
-    uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:rotateX"]
-}
-def Mesh "plane" (prepend apiSchemas = ["MaterialBindingAPI"])
-{
-    int[] faceVertexCounts = [4]
-    int[] faceVertexIndices = [0, 1, 2, 3]
-    point3f[] points = [(-3, 0, 3), (3, 0, 3), (3, 0, -3), (-3, 0, -3)]
-    uniform token subdivisionScheme = "none"
-    rel material:binding = </white>
-}
-def Material "white"
-{
-    token outputs:surface.connect = </white/s.outputs:surface>
-    color3f whitted:specular = (0, 0, 0)
-    color3f whitted:reflectivity = (0, 0, 0)
-    def Shader "s"
-    {
-        uniform token info:id = "UsdPreviewSurface"
-        color3f inputs:diffuseColor = (1, 1, 1)
-        float inputs:roughness = 1
-        token outputs:surface
-    }
-}
-"""
 
 
 SS = 8  # closed forms are averaged over SS x SS points per pixel, as the renderer averages its samples
 
 
 def _plane_points():
-    """World (x, z) of SS x SS points in each pixel, shape (N, N, SS*SS): image right +X, up -Z."""
-    c = -HALF + (np.arange(N * SS) + 0.5) / (N * SS) * 2 * HALF
-    x, z = np.meshgrid(c, c)
-    def blocks(a):
-        return a.reshape(N, SS, N, SS).transpose(0, 2, 1, 3).reshape(N, N, SS * SS)
-    return blocks(x), blocks(z)
+    return plane_points(N, SS)
 
 
 def _pixel_mean(values: np.ndarray) -> np.ndarray:
