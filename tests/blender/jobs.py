@@ -472,12 +472,18 @@ def job_prefs(out: Path, zip_path: str) -> dict:
 
 JOBS = {"main": job_main, "prefs": job_prefs}
 
-if __name__ == "__main__":
+def main(table: dict) -> None:
+    """``python JOBFILE JOB OUT_DIR ZIP``: run ``table[JOB]`` and write ``OUT_DIR/JOB.json`` (the job's
+    result, or its traceback as ``job_error``), whatever job module ``table`` comes from."""
     job, out_dir, zip_file = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        result = JOBS[job](out_dir, zip_file)
+        result = table[job](out_dir, zip_file)
     except Exception:
         result = {"job_error": traceback.format_exc()}
     (out_dir / f"{job}.json").write_text(json.dumps(result, indent=1, default=str))
     os._exit(0)  # skip Blender's slow, noisy teardown
+
+
+if __name__ == "__main__":
+    main(JOBS)

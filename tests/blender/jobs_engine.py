@@ -8,11 +8,8 @@ the EXR files the tests read back. Everything at 48x36.
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 import time
-import traceback
 from pathlib import Path
 
 import bpy
@@ -294,11 +291,4 @@ def job_engine(out: Path, zip_path: str) -> dict:
 
 
 if __name__ == "__main__":
-    job, out_dir, zip_file = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
-    out_dir.mkdir(parents=True, exist_ok=True)
-    try:
-        result = {"engine": job_engine}[job](out_dir, zip_file)
-    except Exception:
-        result = {"job_error": traceback.format_exc()}
-    (out_dir / f"{job}.json").write_text(json.dumps(result, indent=1, default=str))
-    os._exit(0)  # skip Blender's slow, noisy teardown
+    jobs.main({"engine": job_engine})

@@ -10,15 +10,12 @@ Run the way ``conftest.py`` runs ``jobs.py`` (a private ``BLENDER_USER_RESOURCES
 from __future__ import annotations
 
 import contextlib
-import json
 import math
-import os
-import sys
 import time
-import traceback
 from pathlib import Path
 
 import bpy
+import jobs
 import numpy as np
 from jobs import (
     ADDON,
@@ -366,11 +363,4 @@ def triangulation(scene, out: Path) -> dict:
 JOBS = {"export": job_export}
 
 if __name__ == "__main__":
-    job, out_dir, zip_file = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
-    out_dir.mkdir(parents=True, exist_ok=True)
-    try:
-        result = JOBS[job](out_dir, zip_file)
-    except Exception:
-        result = {"job_error": traceback.format_exc()}
-    (out_dir / f"{job}.json").write_text(json.dumps(result, indent=1, default=str))
-    os._exit(0)  # skip Blender's slow, noisy teardown
+    jobs.main(JOBS)

@@ -26,14 +26,7 @@ CYCLES_SAMPLES = 128
 
 def material(name, colour, metallic=0.0, roughness=0.5):
     """Blender's default Principled BSDF (Specular IOR Level 0.5, IOR 1.5) with these inputs."""
-    mat = bpy.data.materials.new(name)
-    if mat.node_tree is None:
-        mat.use_nodes = True
-    bsdf = mat.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Base Color"].default_value = (*colour, 1.0)
-    bsdf.inputs["Metallic"].default_value = metallic
-    bsdf.inputs["Roughness"].default_value = roughness
-    return mat
+    return jobs.principled(name, colour, metallic, roughness, specular=0.5)
 
 
 def studio(scene) -> None:
