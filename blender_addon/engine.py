@@ -72,7 +72,7 @@ class WhittedEngineBase:
             summary = export.write_stage(depsgraph, path, resolution=size, camera_object=camera,
                                          is_preview=self.is_preview,
                                          integrator=export.usd_settings(settings, self.is_preview),
-                                         should_stop=self.escape_pressed)
+                                         should_stop=self.escape_pressed, frame_set=self.frame_set)
             LAST_RENDER["export_seconds"] = time.perf_counter() - start
             warnings = LAST_RENDER["warnings"] = list(summary.warnings)
             stats = f"{summary.meshes} meshes, {summary.instances} instances, {summary.lights} lights"
@@ -217,14 +217,12 @@ def sensor_facts(sensor) -> dict:
 
 
 def unrendered_settings(scene, camera, sensor: dict) -> list[str]:
-    """The lens and shutter settings switched on that the loaded scene does not render: depth of
-    field without a thin-lens sensor, motion blur with a shutter that never opens."""
+    """The lens settings switched on that the loaded scene does not render: depth of field without
+    a thin-lens sensor. (Motion blur always renders: the export writes the shutter.)"""
     notes = []
     cam = getattr(camera, "data", None)
     if getattr(cam, "dof", None) is not None and cam.dof.use_dof and not sensor["thin_lens"]:
         notes.append(f"camera '{camera.name}': Depth of Field is not rendered (the image is in focus everywhere)")
-    if scene.render.use_motion_blur and sensor["shutter"] <= 0.0:
-        notes.append("Motion Blur is not rendered (the frame is rendered at one instant)")
     return notes
 
 

@@ -88,7 +88,8 @@ class WHITTED_OT_send_to_farm(bpy.types.Operator):
         try:
             for f in range(frames[0], frames[1] + 1, frames[2]):
                 scene.frame_set(f)
-                export.write_stage(context.evaluated_depsgraph_get(), str(frame_path(pattern, f)))
+                export.write_stage(context.evaluated_depsgraph_get(), str(frame_path(pattern, f)),
+                                   frame_set=scene.frame_set)
         except Exception as e:
             self.report({"ERROR"}, f"Whitted: cannot export frame {scene.frame_current}: {e}")
             return {"CANCELLED"}

@@ -19,7 +19,8 @@ class WHITTED_OT_export_usd(bpy.types.Operator, ExportHelper):
     def execute(self, context):
         depsgraph = context.evaluated_depsgraph_get()
         try:
-            summary = export.write_stage(depsgraph, self.filepath)
+            # frame_set: the motion-blur time samples around the frame (when Motion Blur is on)
+            summary = export.write_stage(depsgraph, self.filepath, frame_set=context.scene.frame_set)
         except Exception as e:
             self.report({"ERROR"}, f"Whitted: cannot write '{self.filepath}': {e}")
             return {"CANCELLED"}

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdRender
 
 from .. import schema
-from . import camera, light, material, mesh, points, world
+from . import camera, light, material, mesh, motion, points, world
 from .names import NameTable
 
 MESH_TYPES = {"MESH", "CURVE", "CURVES_LEGACY", "SURFACE", "META", "FONT"}
@@ -75,7 +75,7 @@ def border_window(render, size: tuple[int, int]) -> tuple[int, int, int, int] | 
 
 def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = None,
                 camera_object=None, is_preview: bool = False, integrator: dict | None = None,
-                should_stop=None) -> Summary:
+                should_stop=None, frame_set=None) -> Summary:
     """Write the evaluated scene of ``depsgraph`` to a USD file at ``path`` (binary for a ``.usdc``
     or ``.usd`` path, text for ``.usda``).
 
@@ -83,7 +83,10 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
     ``integrator`` (default: the scene's Whitted settings) goes on the ``UsdRender.Settings``
     prim as ``whitted:*`` attributes, so that ``whitted render FILE`` renders what the engine does.
     ``should_stop()`` (the engine's ``test_break``) is asked between objects: True raises
-    :class:`~blender_addon.pipeline.Cancelled` and nothing is saved.
+    :class:`~blender_addon.pipeline.Cancelled` and nothing is saved. ``frame_set(frame, subframe=...)``
+    (the engine's ``RenderEngine.frame_set``, or ``Scene.frame_set`` outside a render) turns on
+    Blender's motion blur when the scene asks for it: without it the frame is an instant
+    (:mod:`.motion`; previews never blur).
     """
     scene = depsgraph.scene
     if integrator is None and getattr(scene, "whitted", None) is not None:
@@ -95,6 +98,9 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
     summary, instances = _write_scene(depsgraph, stage, resolution=resolution or render_size(scene.render),
                                       camera_object=camera_object or scene.camera, is_preview=is_preview,
                                       should_stop=should_stop)
+    window = motion.shutter(scene.render) if frame_set is not None and not is_preview else None
+    if window is not None:  # last: evaluating other times replaces the depsgraph's evaluated data
+        motion.write(stage, depsgraph, summary.camera, window, frame_set, summary.warnings)
     prim = stage.GetPrimAtPath("/Render/settings")
     for name, vtype, value in attributes:
         prim.CreateAttribute(name, vtype).Set(value)

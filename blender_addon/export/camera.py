@@ -10,6 +10,9 @@ An equirectangular panorama has no USD projection: it is written as a perspectiv
 other reader) with ``whitted:projection = "equirectangular"`` and its longitude and latitude ranges
 in degrees (``whitted:longitudeRange``, ``whitted:latitudeRange``), which the reader renders with
 the project's ``equirectangular`` sensor. Other panoramas are refused before anything is written.
+
+Depth of field writes ``fStop`` and ``focusDistance`` (scene units; a focus object's distance along
+the view axis, :func:`focus_distance`); the shutter of motion blur is :mod:`.motion`'s.
 """
 
 from __future__ import annotations
@@ -61,6 +64,19 @@ def frame_apertures(cam, render, resolution) -> tuple[float, float, float]:
     return size * aspect, size, size
 
 
+def focus_distance(cam_obj) -> float:
+    """The distance in focus, in scene units: the focus object's distance along the camera's view
+    axis when one is set (as Cycles measures it, ``blender_camera_focal_distance``), else the
+    camera's focus distance."""
+    dof = cam_obj.data.dof
+    target = dof.focus_object
+    if target is None:
+        return float(dof.focus_distance)
+    m = cam_obj.matrix_world
+    axis = m.col[2].xyz.normalized()
+    return abs(float(axis.dot(m.col[3].xyz - target.matrix_world.col[3].xyz)))
+
+
 def write(stage, path: str, cam_obj, render, resolution, meters_per_unit: float = 1.0) -> str:
     cam = cam_obj.data
     usd_cam = UsdGeom.Camera.Define(stage, path)
@@ -79,7 +95,7 @@ def write(stage, path: str, cam_obj, render, resolution, meters_per_unit: float 
         usd_cam.CreateFocalLengthAttr(float(cam.lens) * k)
         if cam.dof.use_dof:
             usd_cam.CreateFStopAttr(float(cam.dof.aperture_fstop))
-            usd_cam.CreateFocusDistanceAttr(float(cam.dof.focus_distance))
+            usd_cam.CreateFocusDistanceAttr(focus_distance(cam_obj))
     usd_cam.CreateHorizontalApertureAttr(float(h_ap) * k)
     usd_cam.CreateVerticalApertureAttr(float(v_ap) * k)
     usd_cam.CreateHorizontalApertureOffsetAttr(float(cam.shift_x * fitted) * k)

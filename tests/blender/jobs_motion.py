@@ -66,19 +66,21 @@ def moving_ball_scene(scene) -> None:
 
 
 def focus_scene(scene) -> None:
-    """Three balls at 4, 8 and 14 units, the middle one the camera's focus object, at f/0.4."""
+    """Three balls at 4, 8 and 14 units, the middle one the camera's focus object, an 80 mm lens
+    at f/0.1 (aperture radius 0.4: the near ball's blur is about 10 pixels across, the far one's 5)."""
     clear_scene(scene)
-    for name, (x, y), colour in (("near", (-1.2, -4.0), (0.8, 0.2, 0.2)), ("focus", (FOCUS[0], FOCUS[1]), (0.5, 0.5, 0.5)),
-                                 ("far", (-2.0, 6.0), (0.2, 0.3, 0.8))):
+    balls = (("near", (-0.6, -4.0), (0.8, 0.2, 0.2)), ("focus", FOCUS[:2], (0.5, 0.5, 0.5)),
+             ("far", (-2.0, 6.0), (0.2, 0.3, 0.8)))
+    for name, (x, y), colour in balls:
         add_mesh(scene, name, make_mesh("sphere", name), (x, y, FOCUS[2] if name == "focus" else 0.0),
                  principled(name, colour), smooth=True, scale=(0.6, 0.6, 0.6))
     add_mesh(scene, "floor", make_mesh("plane", "floor"), (0.0, 2.0, -0.8), principled("floor", (0.8, 0.8, 0.8)),
              scale=(3, 3, 1))
-    cam = add_camera(scene, (0.0, -8.0, 0.0), (90, 0, 0))
+    cam = add_camera(scene, (0.0, -8.0, 0.0), (90, 0, 0), lens=80.0)
     cam.data.dof.use_dof = True
     cam.data.dof.focus_object = bpy.data.objects["focus"]
     cam.data.dof.focus_distance = 2.0  # ignored: the focus object wins, as in Cycles
-    cam.data.dof.aperture_fstop = 0.4
+    cam.data.dof.aperture_fstop = 0.1
     add_light(scene, "SUN", (0, -5, 5), (60, 0, 20), energy=3.0, angle=0.0)
 
 
