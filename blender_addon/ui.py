@@ -194,6 +194,7 @@ class WHITTED_RENDER_PT_motion_blur(WhittedButtonsPanel, bpy.types.Panel):
         col = layout.column()
         col.prop(rd, "motion_blur_position", text="Position")
         col.prop(rd, "motion_blur_shutter")
+        col.prop(context.scene.whitted, "time_samples")
 
 
 class WhittedPassesPanel(WhittedButtonsPanel):

@@ -195,10 +195,7 @@ class _Reader:
                 m = m or self._display(prim, a.color, tm.colors is not None and len(np.unique(tm.colors, axis=0)) > 1)
                 if not m.uses_vertex_color:
                     tm.colors = None if m.name != "displayColor" else tm.colors
-                area = float(np.linalg.norm(np.cross(tm.positions[tm.faces[:, 1]] - tm.positions[tm.faces[:, 0]],
-                                                     tm.positions[tm.faces[:, 2]] - tm.positions[tm.faces[:, 0]]),
-                                            axis=1).sum() / 2)
-                emitter = self._emission(prim, m, area, origin, emissive_light)
+                emitter = self._emission(prim, m, _area(tm) if emissive_light else 0.0, origin, emissive_light)
                 into.append(MeshSpec(self.name(path), path, tm.positions, tm.faces, tm.normals, tm.texcoords,
                                      tm.colors, self.material_key(m), double_sided, emitter))
                 ctx.report.meshes.append(f"{path} ({len(tm.faces)} triangles)")
@@ -210,7 +207,8 @@ class _Reader:
         return display_color_material(c, per_vertex)
 
     def _emission(self, prim, m: MaterialSpec, area: float, origin, emissive_light: bool) -> dict | None:
-        """The area emitter of a gprim (its MeshLightAPI, else its material's emission), or ``None``."""
+        """The area emitter of a gprim (its MeshLightAPI, else its material's emission), or ``None``;
+        ``area``: the mesh's surface area (read only for a MeshLightAPI)."""
         radiance = None
         if emissive_light:
             self.usdlux_lights += 1
@@ -367,6 +365,14 @@ def _wants_default_light(ctx: Context, settings: Usd.Prim | None, r: _Reader) ->
     if not value:
         ctx.report.note(f"whitted:defaultLight = false on {settings.GetPath()}: no default light")
     return bool(value)
+
+
+def _area(tm) -> float:
+    """Surface area of a triangle mesh (a normalized MeshLightAPI divides by it; 0.17 s for 786k triangles,
+    so only computed for mesh lights)."""
+    e1 = tm.positions[tm.faces[:, 1]] - tm.positions[tm.faces[:, 0]]
+    e2 = tm.positions[tm.faces[:, 2]] - tm.positions[tm.faces[:, 0]]
+    return float(np.linalg.norm(np.cross(e1, e2), axis=1).sum() / 2)
 
 
 def _framing_bounds(ctx: Context, stage: Usd.Stage, items: list) -> Gf.Range3d:

@@ -107,6 +107,21 @@ def _array(value, width: int | None = None) -> np.ndarray | None:
     return arr
 
 
+def _index_array(value) -> np.ndarray | None:
+    """An authored array of integers as a 1-D int64 array (other numbers are truncated, as
+    ``_array`` then ``astype`` would), or ``None`` if it is not an array of numbers."""
+    if value is None or not hasattr(value, "__len__") or len(value) == 0:
+        return None
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        return None
+    if arr.ndim == 1 and arr.dtype.kind in "iub":  # VtIntArray: one conversion, no float round trip
+        return arr.astype(np.int64)
+    arr = _array(value, 1)
+    return None if arr is None else arr[:, 0].astype(np.int64)
+
+
 def st_primvar(ctx: Context, prim: Usd.Prim, name: str = "st") -> Primvar | None:
     """The texture coordinates ``name``, else the first ``texCoord2f`` primvar."""
     api = UsdGeom.PrimvarsAPI(prim)
@@ -129,12 +144,10 @@ def mesh_arrays(ctx: Context, prim: Usd.Prim, st_name: str = "st") -> MeshArrays
     points = mesh.GetPointsAttr().Get(ctx.time)
     counts = mesh.GetFaceVertexCountsAttr().Get(ctx.time)
     indices = mesh.GetFaceVertexIndicesAttr().Get(ctx.time)
-    points, counts, indices = _array(points, 3), _array(counts, 1), _array(indices, 1)
+    points, counts, indices = _array(points, 3), _index_array(counts), _index_array(indices)
     if points is None or counts is None or indices is None:
         ctx.warn("mesh", prim, "empty mesh (no points or no faces, or values of the wrong type); skipped")
         return None
-    counts = counts[:, 0].astype(np.int64)
-    indices = indices[:, 0].astype(np.int64)
     if not np.isfinite(points).all():
         bad = int((~np.isfinite(points).all(axis=1)).sum())
         ctx.warn("mesh", prim, f"{bad} of {len(points)} points are NaN or infinite; mesh skipped")
@@ -202,9 +215,9 @@ def material_subsets(prim: Usd.Prim) -> list[tuple[np.ndarray, Usd.Prim]]:
     return out
 
 
-def _expand(ctx: Context, prim, pv: Primvar | None, what: str, n_faces: int, n_points: int,
-            n_corners: int, corner_face: np.ndarray, corner_point: np.ndarray) -> np.ndarray | None:
-    """A primvar as one value per face corner, or ``None`` (with a warning) if its size is wrong."""
+def _checked(ctx: Context, prim, pv: Primvar | None, what: str, n_faces: int, n_points: int,
+             n_corners: int) -> Primvar | None:
+    """``pv`` if it has enough values of the right width for its interpolation, else ``None`` (with a warning)."""
     if pv is None:
         return None
     v, interp = pv.values, pv.interpolation
@@ -215,13 +228,77 @@ def _expand(ctx: Context, prim, pv: Primvar | None, what: str, n_faces: int, n_p
         ctx.warn(f"primvar:{what}", prim, f"{what} has {len(v)} values for interpolation '{interp}' "
                                           f"(needs {need}); ignored")
         return None
-    if interp == "constant":
-        return np.broadcast_to(v[:1], (n_corners, v.shape[1]))
-    if interp == "uniform":
-        return v[corner_face]
-    if interp in ("vertex", "varying"):
-        return v[corner_point]
-    return v[:n_corners]
+    return pv
+
+
+def _fan(counts: np.ndarray, valid: np.ndarray, n_corners: int, flip: bool) -> tuple[np.ndarray | None, np.ndarray]:
+    """The fan triangles of the valid faces as corner ids (t, 3), and the face of each triangle.
+
+    Face f gives triangles (o, o + k, o + k + 1), k = 1 .. n - 2, o its first corner; ``flip``
+    swaps the last two corners. ``None`` stands for corners 0, 1, 2, ... taken in threes: a mesh
+    of triangles only (what the add-on's writer writes) needs no arithmetic and no copy."""
+    n_faces = len(counts)
+    if valid.all() and (counts == 3).all():
+        tri_face = np.arange(n_faces)
+        return (np.arange(n_corners).reshape(-1, 3)[:, [0, 2, 1]] if flip else None), tri_face
+    ntri = np.where(valid, counts - 2, 0)
+    tri_face = np.repeat(np.arange(n_faces), ntri)
+    c0 = (np.cumsum(counts) - counts)[tri_face]
+    c1 = c0 + np.arange(len(tri_face)) - (np.cumsum(ntri) - ntri)[tri_face] + 1
+    c2 = c1 + 1
+    return np.stack([c0, c2, c1] if flip else [c0, c1, c2], axis=1), tri_face
+
+
+def _compact(ids: np.ndarray, n: int) -> tuple[np.ndarray | None, np.ndarray]:
+    """The sorted distinct values of ``ids`` (each in 0 .. n - 1) and ``ids`` numbered by them, as
+    ``np.unique(ids, return_inverse=True)`` gives them but in linear time; the first is ``None``
+    when every one of 0 .. n - 1 occurs (``ids`` then keep their numbers)."""
+    seen = np.zeros(n, dtype=bool)
+    seen[ids] = True
+    if seen.all():
+        return None, ids
+    return np.flatnonzero(seen), (np.cumsum(seen) - 1)[ids]
+
+
+def _take(values: np.ndarray | None, rows: np.ndarray | None) -> np.ndarray | None:
+    """``values[rows]``; ``rows = None`` is every row in order."""
+    return values if values is None or rows is None else values[rows]
+
+
+BLOCK = 1 << 14  # rows per block of the row-wise passes below: their temporaries stay small and in cache
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """Each row of ``v`` (n, 3) divided by its length, as float32; (0, 0, 1) where the length is 0
+    or not finite. Each row is computed on its own (as ``np.linalg.norm`` sums it), so the blocks
+    change no bit."""
+    out = np.empty(v.shape, dtype=np.float32)
+    for s in range(0, len(v), BLOCK):
+        n = v[s:s + BLOCK]
+        x, y, z = n[:, 0], n[:, 1], n[:, 2]
+        length = np.sqrt((x * x + y * y) + z * z)
+        ok = (length > 0) & np.isfinite(length)
+        block = n / np.where(ok, length, 1.0)[:, None]
+        block[~ok] = (0.0, 0.0, 1.0)
+        out[s:s + BLOCK] = block
+    return out
+
+
+def _nondegenerate(pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Which triangles have an area above 1e-12 times the squared extent (at least 1) of ``pos``:
+    |e1 x e2| in float64, one coordinate column at a time, in blocks of triangles."""
+    limit = 1e-12 * max(1.0, max(float(pos.max()), -float(pos.min())) ** 2)
+    px, py, pz = (np.ascontiguousarray(pos[:, k]) for k in range(3))
+    corners = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+    keep = np.empty(len(faces), dtype=bool)
+    for s in range(0, len(faces), BLOCK):
+        f0, f1, f2 = (c[s:s + BLOCK] for c in corners)
+        x0, y0, z0 = px.take(f0), py.take(f0), pz.take(f0)
+        ax, ay, az = px.take(f1) - x0, py.take(f1) - y0, pz.take(f1) - z0
+        bx, by, bz = px.take(f2) - x0, py.take(f2) - y0, pz.take(f2) - z0
+        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        keep[s:s + BLOCK] = np.sqrt((cx * cx + cy * cy) + cz * cz) > limit
+    return keep
 
 
 def triangulate(ctx: Context, prim: Usd.Prim, a: MeshArrays, matrix: np.ndarray,
@@ -229,99 +306,72 @@ def triangulate(ctx: Context, prim: Usd.Prim, a: MeshArrays, matrix: np.ndarray,
     """Triangles of ``a`` transformed by ``matrix`` (4x4, to metres), one part per face group.
 
     ``face_groups`` lists face indices per part (default: one part with every face); a part with no
-    triangles is ``None``.
+    triangles is ``None``. Vectorised throughout; a mesh of triangles with per-point primvars, as
+    the add-on writes them, keeps its arrays as they are.
     """
     n_faces, n_points, n_corners = len(a.counts), len(a.points), len(a.indices)
-    offsets = np.concatenate([[0], np.cumsum(a.counts)[:-1]]).astype(np.int64)
-    corner_face = np.repeat(np.arange(n_faces), a.counts)
     valid = a.counts >= 3
     if len(a.holes):
         valid[a.holes[(a.holes >= 0) & (a.holes < n_faces)]] = False
-    # Fan triangulation: face f gives triangles (o, o + k, o + k + 1), k = 1 .. n - 2, o its first corner.
-    ntri = np.where(valid, a.counts - 2, 0)
-    tri_face = np.repeat(np.arange(n_faces), ntri)
-    first = np.concatenate([[0], np.cumsum(ntri)[:-1]])
-    k = np.arange(len(tri_face)) - np.repeat(first, ntri) + 1
-    c0 = offsets[tri_face]
-    c1, c2 = c0 + k, c0 + k + 1
     flip = a.left_handed != (np.linalg.det(matrix[:3, :3]) < 0)
-    if flip:
-        c1, c2 = c2, c1
-    tris = np.stack([c0, c1, c2], axis=1)  # corner ids
-
+    tris, tri_face = _fan(a.counts, valid, n_corners, flip)  # corner ids (None: 0, 1, 2, ...)
     corner_point = a.indices
-    pvs = {}
+
+    # Each primvar as one row per point (constant, vertex, varying) or per corner (uniform, faceVarying).
+    per_point: dict[str, np.ndarray | None] = {}
+    per_corner: dict[str, np.ndarray] = {}
     for what, pv in (("normals", a.normals), ("st", a.st), ("displayColor", a.color)):
-        pvs[what] = _expand(ctx, prim, pv, what, n_faces, n_points, n_corners, corner_face, corner_point)
-        if pvs[what] is not None and pv.interpolation in ("vertex", "varying", "constant"):
-            pvs[what] = ("point", pv)  # keep per point: no split needed
-    split = any(isinstance(v, np.ndarray) for v in pvs.values())
+        pv = _checked(ctx, prim, pv, what, n_faces, n_points, n_corners)
+        per_point[what] = None
+        if pv is None:
+            continue
+        v, interp = pv.values, pv.interpolation
+        if interp == "constant":
+            per_point[what] = np.broadcast_to(v[:1], (n_points, v.shape[1]))
+        elif interp in ("vertex", "varying"):
+            per_point[what] = v[:n_points]
+        elif interp == "uniform":
+            per_corner[what] = v[np.repeat(np.arange(n_faces), a.counts)]
+        else:
+            per_corner[what] = v[:n_corners]
+    split = bool(per_corner)  # vertices are split only where some primvar is per face or per corner
 
     positions = (matrix[:3, :3] @ a.points.T).T + matrix[:3, 3]
     normal_matrix = np.linalg.inv(matrix[:3, :3]).T
-    smooth_normals = _smooth_normals(positions, a.indices, tris, corner_point) if a.smooth else None
-
-    def per_point(what):
-        v = pvs[what]
-        if v is None:
-            return None
-        if isinstance(v, tuple):
-            pv = v[1]
-            return np.broadcast_to(pv.values[:1], (n_points, pv.values.shape[1])) \
-                if pv.interpolation == "constant" else pv.values[:n_points]
-        return None
+    smooth_normals = None
+    if a.smooth:
+        smooth_normals = _smooth_normals(positions, corner_point.reshape(-1, 3) if tris is None else corner_point[tris])
 
     parts = []
-    groups = face_groups if face_groups is not None else [None]
-    for group in groups:
-        sel = tris if group is None else tris[np.isin(tri_face, group)]
-        if len(sel) == 0:
+    for group in face_groups if face_groups is not None else [None]:
+        sel = tris  # corner ids of the part's triangles (None: every corner in order)
+        if group is not None:
+            in_group = np.zeros(n_faces, dtype=bool)
+            in_group[group[(group >= 0) & (group < n_faces)]] = True
+            sel = (np.arange(n_corners).reshape(-1, 3) if tris is None else tris)[in_group[tri_face]]
+            if len(sel) == 0:
+                parts.append(None)
+                continue
+        if split:  # one vertex per used corner
+            corners, faces = (None, np.arange(n_corners)) if sel is None else _compact(sel.ravel(), n_corners)
+            points = _take(corner_point, corners)
+        else:  # one vertex per used point
+            corners = None
+            points, faces = _compact(corner_point if sel is None else corner_point[sel.ravel()], n_points)
+        faces = faces.reshape(-1, 3)
+        if len(faces) == 0:
             parts.append(None)
             continue
-        if split:
-            used, inv = np.unique(sel.ravel(), return_inverse=True)
-            faces = inv.reshape(-1, 3)
-            pos = positions[corner_point[used]]
-
-            def take(what, used=used):
-                v = pvs[what]
-                if v is None:
-                    return None
-                if isinstance(v, tuple):
-                    pp = per_point(what)
-                    return pp[corner_point[used]]
-                return v[used]
-
-            normals, st, col = take("normals"), take("st"), take("displayColor")
-            if smooth_normals is not None:
-                normals = smooth_normals[corner_point[used]]
-                smooth_world = True
-            else:
-                smooth_world = False
-        else:
-            used, inv = np.unique(corner_point[sel.ravel()], return_inverse=True)
-            faces = inv.reshape(-1, 3)
-            pos = positions[used]
-            normals = per_point("normals")
-            normals = normals[used] if normals is not None else None
-            st = per_point("st")
-            st = st[used] if st is not None else None
-            col = per_point("displayColor")
-            col = col[used] if col is not None else None
-            smooth_world = smooth_normals is not None
-            if smooth_world:
-                normals = smooth_normals[used]
-        if normals is not None and not smooth_world:
+        pos = _take(positions, points)
+        normals, st, col = (_take(per_corner[w], corners) if w in per_corner else _take(per_point[w], points)
+                            for w in ("normals", "st", "displayColor"))
+        if smooth_normals is not None:
+            normals = _take(smooth_normals, points)
+        elif normals is not None:
             normals = normals[:, :3] @ normal_matrix.T
         if normals is not None:
-            length = np.linalg.norm(normals, axis=1, keepdims=True)
-            ok = (length[:, 0] > 0) & np.isfinite(length[:, 0])
-            normals = np.where(ok[:, None], normals / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
-        # Zero-area triangles have no normal: drop them.
-        e1 = pos[faces[:, 1]] - pos[faces[:, 0]]
-        e2 = pos[faces[:, 2]] - pos[faces[:, 0]]
-        area = np.linalg.norm(np.cross(e1, e2), axis=1)
-        keep = area > 1e-12 * max(1.0, float(np.abs(pos).max()) ** 2)
+            normals = _unit_rows(normals)
+        keep = _nondegenerate(pos, faces)  # zero-area triangles have no normal: drop them
         if not keep.all():
             faces = faces[keep]
             if len(faces) == 0:
@@ -329,20 +379,21 @@ def triangulate(ctx: Context, prim: Usd.Prim, a: MeshArrays, matrix: np.ndarray,
                 continue
         parts.append(TriMesh(
             positions=pos.astype(np.float32), faces=faces.astype(np.uint32),
-            normals=None if normals is None else normals.astype(np.float32),
+            normals=normals,
             texcoords=None if st is None else np.asarray(st)[:, :2].astype(np.float32),
             colors=None if col is None else np.asarray(col)[:, :3].astype(np.float32),
         ))
     return parts
 
 
-def _smooth_normals(positions, indices, tris, corner_point) -> np.ndarray:
-    """Area-weighted vertex normals (world space) for meshes that should look smooth."""
-    p = corner_point[tris]
+def _smooth_normals(positions: np.ndarray, tri_points: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (world space) of the triangles ``tri_points`` (t, 3) of point
+    ids, for meshes that should look smooth; each point's sum runs over its corners in the order
+    corner 0 of every triangle, then corner 1, then corner 2."""
+    p = tri_points
     n = np.cross(positions[p[:, 1]] - positions[p[:, 0]], positions[p[:, 2]] - positions[p[:, 0]])
-    acc = np.zeros_like(positions)
-    for j in range(3):
-        np.add.at(acc, p[:, j], n)
+    ids = p.T.ravel()
+    acc = np.stack([np.bincount(ids, np.tile(n[:, c], 3), minlength=len(positions)) for c in range(3)], axis=1)
     length = np.linalg.norm(acc, axis=1, keepdims=True)
     return np.where(length > 0, acc / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
 
