@@ -9,13 +9,10 @@ Run the way ``conftest.py`` runs ``jobs.py`` (a private ``BLENDER_USER_RESOURCES
 
 from __future__ import annotations
 
-import json
-import os
-import sys
-import traceback
 from pathlib import Path
 
 import bpy
+import jobs
 from jobs import (
     ADDON,
     add_camera,
@@ -135,11 +132,4 @@ def job_motion(out: Path, zip_path: str) -> dict:
 JOBS = {"motion": job_motion}
 
 if __name__ == "__main__":
-    job, out_dir, zip_file = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
-    out_dir.mkdir(parents=True, exist_ok=True)
-    try:
-        result = JOBS[job](out_dir, zip_file)
-    except Exception:
-        result = {"job_error": traceback.format_exc()}
-    (out_dir / f"{job}.json").write_text(json.dumps(result, indent=1, default=str))
-    os._exit(0)  # skip Blender's slow, noisy teardown
+    jobs.main(JOBS)
