@@ -23,6 +23,7 @@ so: those models are checked by the suite's closed-form cases, not here.
 
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -268,16 +269,24 @@ def check(path: str | Path, resolution: tuple[int, int] | None = None, spp: int 
     w = R.scene_moments(prep.scene, prep.scene.integrator(), spp_test, seed=seed)
     inv = inventory(prep.scene)  # after the render: the integrator lists what that scene needed approximated
     ref_scene, restore = _reference_scene(prep)
+    failure = None
     try:
         p = R.scene_moments(ref_scene, _path_integrator(cfg), spp, seed=seed + 1)
     except Exception as exc:
         root = exc
         while root.__cause__ is not None:  # Dr.Jit's custom-op errors say "see above": the cause is the message
             root = root.__cause__
-        raise NoReference(f"no reference: Mitsuba's path cannot render this scene ({type(root).__name__}: "
-                          f"{str(root).strip().splitlines()[0]}); whitted rendered it") from exc
+        failure = f"{type(root).__name__}: {str(root).strip().splitlines()[0]}"
+        del root  # its traceback holds the scene
     finally:
         restore()
+    if failure is not None:
+        # While the scene of a failed Mitsuba render is alive, later renders in the process fail too
+        # (measured with timed_sunsky: the next scene's path raised the same error): drop it first,
+        # and raise without the traceback that would hold it.
+        del prep, ref_scene, restore, w
+        gc.collect()
+        raise NoReference(f"no reference: Mitsuba's path cannot render this scene ({failure}); whitted rendered it")
     mean_ref = float(np.mean(p.mean))
     ratio = float(np.mean(w.mean)) / mean_ref if mean_ref else float("nan")
     width, height = prep.scene.sensors()[0].film().crop_size()

@@ -169,3 +169,18 @@ def test_an_xml_scene_with_instances_is_checked(tmp_path):
     run = scene_check.run(scene, (16, 12), 2048)
     assert run.status == "pass", [(m.name, m.value) for m in run.outcome.metrics if not m.passed]
     assert not run.outcome.inventory.approximations
+
+
+def test_a_scene_without_reference_says_so_and_the_next_scene_is_checked(tmp_path):
+    """Mitsuba's path fails on timed_sunsky; while that failed scene was alive, the next scene's path
+    failed too and was wrongly reported as having no reference."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from plugin_table import scene_xml
+
+    (tmp_path / "timed.xml").write_text(scene_xml("emitter", "timed_sunsky"))
+    (tmp_path / "sphere.xml").write_text(scene_xml("shape", "sphere"))
+    proc = _whitted(tmp_path / "timed.xml", tmp_path / "sphere.xml", "--resolution", "16x12", "--spp", "256")
+    lines = proc.stdout.splitlines()
+    assert any(ln.startswith("ERROR timed.xml") and "no reference: Mitsuba's path cannot render" in ln
+               for ln in lines), proc.stdout
+    assert any(ln.startswith("PASS  sphere.xml") for ln in lines), proc.stdout
