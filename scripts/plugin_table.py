@@ -282,7 +282,10 @@ def _worker(folder: Path, chosen: list[tuple[str, str]], spp: int) -> None:
         verdict, detail = classify(run)
         print(json.dumps([kind, name, verdict, detail, time.perf_counter() - t0]), flush=True)
         if run.outcome is None:
-            return  # a failed render can leave Dr.Jit inside a recording: the rest go to a fresh process
+            # While anything still holds a failed render's scene, later renders in the process fail too
+            # (scene_check drops its own references; this guards against any other): the rest go to a
+            # fresh process.
+            return
 
 
 def check_all(chosen: list[tuple[str, str]], spp: int) -> list[tuple[str, str, str, str]]:
