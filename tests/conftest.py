@@ -24,9 +24,14 @@ def _variant():
         whitted_plugin.set_variant(VARIANT)
 
 
+# Blender test files that read the same session job run it on one worker.
+_BLENDER_GROUPS = {"test_addon.py": "main", "test_export.py": "main"}
+
+
 def pytest_collection_modifyitems(config, items):
-    """Under pytest-xdist (``make test`` runs ``-n auto --dist loadgroup``) every Blender test goes to
-    one worker: they share the session's built add-on zip and its output folder."""
+    """Under pytest-xdist (``make test`` runs ``-n auto --dist loadgroup``) the tests of one Blender
+    job go to one worker, so each bpy job runs once; different jobs may run side by side."""
     for item in items:
         if item.nodeid.startswith("tests/blender/"):
-            item.add_marker(pytest.mark.xdist_group("blender"))
+            name = item.nodeid.split("::")[0].rsplit("/", 1)[-1]
+            item.add_marker(pytest.mark.xdist_group("blender-" + _BLENDER_GROUPS.get(name, name)))
