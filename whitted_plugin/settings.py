@@ -201,7 +201,7 @@ def _as_rgb(s: Setting, value) -> tuple[float, float, float]:
 def _as_list(s: Setting, value) -> tuple[str, ...]:
     items = value.split(",") if isinstance(value, str) else list(value)
     names = [str(n).strip() for n in items if str(n).strip()]
-    unknown = [n for n in names if n not in s.choices]
+    unknown = [n for n in names if n not in s.choices] if s.choices else []  # no choices: free names (shape ids)
     if unknown:
         noun = s.item + ("s" if len(unknown) > 1 else "")
         raise ValueError(f"has unknown {noun} {', '.join(map(repr, unknown))}; choose from {', '.join(s.choices)}")
@@ -229,6 +229,22 @@ SHADINGS = ("physical", "classic")
 SHADOWS = ("opaque", "transmissive")
 AA_MODES = ("sampler", "grid", "jitter", "adaptive")
 AOVS = ("depth", "normal", "albedo", "rays", "position", "uv", "emission", "shape_index")
+
+# Per-ray visibility (:mod:`whitted_plugin.integrators.visibility`): shape ids, as Cycles' object flags.
+_PASSES = " A ray that meets such a shape continues through it unchanged."
+VISIBILITY = (
+    ("hide_camera", "Shapes (ids) the camera does not see; they still cast shadows and show in reflections.",
+     "Eye rays, and the rays that continue them through cut-outs and hidden shapes." + _PASSES),
+    ("hide_reflection", "Shapes (ids) that mirror and glossy reflection rays do not see (Cycles' Glossy).",
+     "A reflected ray keeps this kind until its next bounce." + _PASSES),
+    ("hide_transmission", "Shapes (ids) that refracted rays do not see (Cycles' Transmission).",
+     "Refracted and glossy transmission rays; a pass-through (null lobe) ray keeps its parent's kind." + _PASSES),
+    ("hide_shadow", "Shapes (ids) that cast no shadow: shadow rays pass through them.",
+     "In both `shadows` modes."),
+    ("holdout", "Shapes (ids) that are holes where the camera sees them: black, alpha 0 (Cycles' Holdout).",
+     "Only rays of the camera's kind hold out (as in Cycles); reflected and refracted rays see the shape "
+     "with its material, and it casts shadows."),
+)
 
 SETTINGS: tuple[Setting, ...] = (
     Setting("max_depth", "int", 8, "Longest chain of rays, the eye ray included (-1: unlimited).",
@@ -304,6 +320,8 @@ SETTINGS: tuple[Setting, ...] = (
             "Each stratum is one state of the moving shapes (at its midpoint), traced with its share of "
             "every pixel's samples; 1 renders the mid-shutter state. A scene that does not move ignores it.",
             minimum=1, maximum=1024, cli="--time-samples", metavar="N", blender="Time Samples", soft_max=64),
+    *(Setting(name, "list", (), doc, details, cli=f"--{name.replace('_', '-')}", metavar="IDS", item="shape id",
+              usd=False, blender_from="the objects' Visibility panel") for name, doc, details in VISIBILITY),
 )
 
 BY_NAME: dict[str, Setting] = {s.name: s for s in SETTINGS}

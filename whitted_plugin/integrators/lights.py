@@ -161,6 +161,10 @@ class Lighting:
         """Shadow factor S in [0, 1] (per channel when shadows are transmissive), and rays cast."""
         ray = si.spawn_ray_to(ds.p)
         if not self.transmissive:
+            vis = lobes.visibility
+            if vis is not None and vis.shadow:  # shapes that cast no shadow are passed through
+                blocked, n = vis.occluded(scene, ray, active)
+                return dr.select(blocked, 0.0, mi.Color3f(1.0)), n
             blocked = scene.ray_test(ray, active)
             return dr.select(blocked, 0.0, mi.Color3f(1.0)), mi.UInt32(dr.select(active, 1, 0))
         return self._transmittance(scene, lobes, ray, ds, active)
@@ -190,6 +194,8 @@ class Lighting:
             for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Importance, TRANSMISSION, hit):
                 t += dr.select(lobe.valid, lobe.weight, 0.0)
             t += bsdf.eval_null_transmission(si, hit)
+            if lobes.visibility is not None and lobes.visibility.shadow:  # casts no shadow: passes unattenuated
+                t = dr.select(lobes.visibility.shadow_passes(si, hit), 1.0, t)
             T = dr.select(hit, T * t, T)
             segment += 1
             active = hit & (dr.max(T) > 0)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from typing import Any
 
 import drjit as dr
 import mitsuba as mi
@@ -145,6 +146,7 @@ class SceneLobes:
     notes: list
     key: tuple = ()
     shapes: list = field(default_factory=list)  # held by whoever caches this under ``key``
+    visibility: Any = None  # the scene's per-ray visibility flags (a .visibility.Visibility), None: none
 
     def lobes(self, si, bsdf, mode, types, active) -> list[Lobe]:
         """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer)."""

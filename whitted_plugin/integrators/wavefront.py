@@ -24,6 +24,7 @@ import numpy as np
 
 from .lights import Lighting, LightTable
 from .lobes import DELTA, SceneLobes
+from .visibility import child_kind
 
 
 @dataclass
@@ -47,22 +48,28 @@ class _Queue:
 
     ``pdf`` and ``ref``: the glossy pdf of the ray's direction at its parent and the parent's
     position (for the MIS weight of the emission it finds, :mod:`.glossy`); pdf 0 (the default)
-    for eye rays and delta children, whose emission keeps weight 1."""
+    for eye rays and delta children, whose emission keeps weight 1. ``kind``: the ray's kind
+    (:mod:`.visibility`), a field only where the scene has visibility flags; camera by default."""
 
-    def __init__(self, o=None, d=None, beta=None, slot=None, pdf=None, ref=None):
+    def __init__(self, o=None, d=None, beta=None, slot=None, pdf=None, ref=None, kind=None):
         self.o, self.d, self.beta, self.slot = o, d, beta, slot
         if o is not None:
             pdf = dr.zeros(mi.Float, dr.width(o)) if pdf is None else pdf
             ref = o if ref is None else ref
-        self.pdf, self.ref = pdf, ref
+            if kind is None and "kind" in self.DRJIT_STRUCT:
+                kind = dr.zeros(mi.UInt32, dr.width(o))
+        self.pdf, self.ref, self.kind = pdf, ref, kind
 
 
 @functools.cache
-def _queue_type(variant: str) -> type:
-    """The queue struct with the array types of ``variant`` (Dr.Jit needs them spelled out)."""
+def _queue_type(variant: str, kinds: bool = False) -> type:
+    """The queue struct with the array types of ``variant`` (Dr.Jit needs them spelled out), with
+    each ray's kind where ``kinds``."""
     fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32, "pdf": mi.Float,
               "ref": mi.Point3f}
-    return type(f"Queue_{variant}", (_Queue,), {"DRJIT_STRUCT": fields})
+    if kinds:
+        fields["kind"] = mi.UInt32
+    return type(f"Queue_{variant}{'_kinds' if kinds else ''}", (_Queue,), {"DRJIT_STRUCT": fields})
 
 
 @dataclass
@@ -121,7 +128,8 @@ class Wavefront:
         """
         n = dr.width(ray)
         seed = dr.opaque(mi.UInt32, seed)
-        Queue = _queue_type(mi.variant())
+        vis = lobes.visibility  # per-ray visibility flags (None: the scene has none)
+        Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
         slot = dr.arange(mi.UInt32, n) if ids is None else mi.UInt32(ids)
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         levels: list[_Level] = []
@@ -131,8 +139,13 @@ class Wavefront:
             # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
             ray_d = mi.Ray3f(queue.o, queue.d, ray.maxt if first else dr.inf, ray.time if first else 0.0,
                              ray.wavelengths)
-            si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
+            skipped = 0
+            if vis is not None and vis.skips:  # surfaces hidden from the ray's kind are passed through
+                si, skipped = vis.intersect(scene, ray_d, queue.kind, first)
+            else:
+                si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
             hit = si.is_valid()
+            held = vis.held_out(si, queue.kind, hit) if vis is not None and vis.holdout else None
             bsdf = si.bsdf(ray_d)
 
             # Emission seen along the ray (area lights on a hit, the environment on escape),
@@ -152,12 +165,14 @@ class Wavefront:
             if self.has_ambient:
                 contrib += self.ambient * c_r
             contrib *= queue.beta
-            cast = shadow_rays + 1
+            if held is not None:  # a holdout seen by the camera kind: a hole, adding and spawning nothing
+                contrib, hit = dr.select(held, 0.0, contrib), hit & ~held
+            cast = shadow_rays + 1 + skipped
 
             if first:  # alpha, and only the first-hit AOVs that were asked for
                 # Mitsuba's alpha: the environment counts as seen unless emitters are hidden.
                 env = scene.environment() is not None and not self.hide_emitters
-                first_hit = (hit | env,
+                first_hit = (hit | env if held is None else (hit | env) & ~held,
                              dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
                              dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
                              c_r if "albedo" in self.aovs else None,
@@ -211,21 +226,26 @@ class Wavefront:
         Each delta lobe (:mod:`.lobes`, exact for composites) is one child; the null (cut-out) lobe
         continues the ray unchanged, weighted by the null transmission (keeping the ray's glossy
         pdf and origin: it is the same direction from the same parent); hits at ``depth`` within
-        ``glossy_depth`` add their glossy rays (:mod:`.glossy`)."""
+        ``glossy_depth`` add their glossy rays (:mod:`.glossy`). With visibility flags each child
+        gets its kind (:func:`.visibility.child_kind`; the pass-through ray keeps its parent's)."""
         children = []
+        vis = lobes.visibility
         for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Radiance, DELTA, hit):
             beta = queue.beta * lobe.weight
             live = lobe.valid & (dr.max(beta) > self.min_weight)
-            children.append((live, Queue(si.spawn_ray(lobe.wo).o, lobe.wo, beta, queue.slot)))
+            children.append((live, Queue(si.spawn_ray(lobe.wo).o, lobe.wo, beta, queue.slot,
+                                         kind=child_kind(vis, si, ray, lobe.wo))))
         glossy = self.lighting.glossy
         if glossy is not None and glossy.at(depth):
             spawn = glossy.spawning(lobes.bsdfs, bsdf, hit, queue.beta)
             for wo, beta, pdf, slot, live in glossy.children(si, bsdf, queue.beta, queue.slot, seed, depth, spawn):
-                children.append((live, Queue(si.spawn_ray(wo).o, wo, beta, slot, pdf, si.p)))
+                children.append((live, Queue(si.spawn_ray(wo).o, wo, beta, slot, pdf, si.p,
+                                             child_kind(vis, si, ray, wo))))
         if not lobes.null:
             return children
         active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)
         live = active & (dr.max(beta) > self.min_weight)
-        children.append((live, Queue(si.spawn_ray(ray.d).o, ray.d, beta, queue.slot, queue.pdf, queue.ref)))
+        children.append((live, Queue(si.spawn_ray(ray.d).o, ray.d, beta, queue.slot, queue.pdf, queue.ref,
+                                     queue.kind)))
         return children

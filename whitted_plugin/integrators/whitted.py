@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import settings
 from ..sampling import FrameStats, pattern_for
+from . import visibility
 from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
@@ -111,6 +112,7 @@ def define() -> type:
             if self._lobes is None or self._lobes.key != key:
                 self._lobes = scene_lobes(scene)
                 self._lobes.key, self._lobes.shapes = key, shapes
+                self._lobes.visibility = visibility.build(scene, self.config)
                 for note in self._lobes.notes:
                     # Instances hide their BSDFs, so that note is a possibility, not a finding: info only.
                     (log.info if "instances" in note else log.warning)("whitted: %s", note)
