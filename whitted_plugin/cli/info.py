@@ -73,6 +73,7 @@ def info_json(spec) -> dict:
         "materials": list(r.materials),
         "instances": list(r.instances),
         "integrator": {k: list(v) if isinstance(v, tuple) else v for k, v in spec.integrator.items()},
+        "visibility": [{"prim": prim, "ids": ids, "flags": flags} for prim, ids, flags in visibility_rows(spec)],
         "spp": spec.spp,
         "notes": list(r.notes),
         "warnings": [{"kind": w.kind, "prim": w.prim, "message": w.message} for w in r.warnings],
@@ -97,6 +98,10 @@ def info_text(spec) -> str:
     lines.append(f"moving prims ({len(moving)}):")
     lines += [f"  {p} ({', '.join(t.key.rsplit('.', 1)[1] for t in spec.motion.tracks if t.prim == p)})"
               for p in moving]
+    rows = visibility_rows(spec)
+    lines.append(f"visibility flags ({len(rows)}):")
+    lines += [f"  {prim}: {', '.join(flags)}" + (f" ({len(ids)} shapes)" if len(ids) > 1 else "")
+              for prim, ids, flags in rows]
     settings = spec.integrator
     lines.append(f"integrator settings ({len(settings)}):")
     lines += [f"  {k} = {_text(v)}" for k, v in settings.items()]
@@ -105,6 +110,22 @@ def info_text(spec) -> str:
     lines.append(f"warnings ({len(r.warnings)}):")
     lines += [f"  [{g.kind}] {g}" for g in r.grouped()]  # one line per kind and text, with its prims
     return "\n".join(lines)
+
+
+def visibility_rows(spec) -> list[tuple[str, list[str], list[str]]]:
+    """The prims with visibility flags (:mod:`whitted_plugin.usd.visibility`): (prim path, the ids of
+    its shapes or instances, the integrator settings that name them), one row per prim."""
+    prim_of = {}
+    for item in spec.items:
+        if hasattr(item, "names"):  # a point instancer: its instances, one row
+            prim_of.update((name, item.prim) for name in item.names)
+        elif hasattr(item, "name") and hasattr(item, "prim"):
+            prim_of[item.name] = item.prim
+    rows: dict = {}
+    for name, flags in spec.visibility.items():
+        prim = prim_of.get(name) or name
+        rows.setdefault((prim, tuple(sorted(flags))), []).append(name)
+    return [(prim, ids, list(flags)) for (prim, flags), ids in rows.items()]
 
 
 def camera_specs(spec) -> dict:

@@ -83,6 +83,7 @@ class Builder:
                 native.setdefault(item.group, []).append(item.to_world)
         native = {g: np.asarray(m, dtype=np.float64).reshape(-1, 4, 4) for g, m in native.items()}
         flat: set[str] = set()  # groups flattened into world shapes (their instances are in them)
+        flagged = self._flagged_groups()  # kept as instances: the visibility flags name instances
         for item in self.spec.items:
             if isinstance(item, (MeshSpec, SphereSpec)):
                 scene[item.name] = self.shape(item)
@@ -90,7 +91,7 @@ class Builder:
                 scene[item.name] = self.value(item.params)
             elif isinstance(item, ShapeGroupSpec):
                 matrices = native.get(item.name, np.zeros((0, 4, 4)))
-                if flatten.plan(item, len(matrices)) == "flatten":
+                if flatten.plan(item, len(matrices)) == "flatten" and item.name not in flagged:
                     scene.update(self.flattened(item, matrices))
                     flat.add(item.name)
                 else:
@@ -106,6 +107,11 @@ class Builder:
         scene["integrator"] = self.integrator(integrator)
         return scene
 
+    def _flagged_groups(self) -> set[str]:
+        """The shape groups with an instance that visibility flags name (flattening would lose its id)."""
+        vis = self.spec.visibility
+        return {item.group for item in self.spec.items if isinstance(item, InstanceSpec) and item.name in vis}
+
     def point_instancer(self, pi: PointInstancerSpec) -> dict:
         """The scene entries of a point instancer: each prototype flattened or instanced (:func:`.flatten.plan`)."""
         out: dict = {}
@@ -114,7 +120,7 @@ class Builder:
             matrices = by_group.get(g.name)
             if matrices is None:
                 continue
-            if flatten.plan(g, len(matrices)) == "flatten":
+            if flatten.plan(g, len(matrices)) == "flatten" and not any(n in self.spec.visibility for n in pi.names):
                 out.update(self.flattened(g, matrices))
             else:
                 out[g.name] = self.group(g)
@@ -281,4 +287,10 @@ class Builder:
         out = dict(integrator) if integrator else {"type": "whitted"}
         if out.get("type") != "whitted":
             return out
-        return {"type": "whitted", **to_mitsuba(self.spec.integrator), **{k: v for k, v in out.items() if k != "type"}}
+        out = {"type": "whitted", **to_mitsuba(self.spec.integrator), **{k: v for k, v in out.items() if k != "type"}}
+        for setting in sorted({s for flags in self.spec.visibility.values() for s in flags}):
+            names = [name for name, flags in self.spec.visibility.items() if setting in flags]
+            own = out.get(setting, "")  # the caller's own list, kept
+            own = ",".join(own) if isinstance(own, (list, tuple)) else own
+            out[setting] = ",".join(filter(None, [own, *names]))
+        return out

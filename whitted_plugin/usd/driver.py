@@ -36,6 +36,7 @@ from .specs import (
     matrix,
 )
 from .stage import Context, is_rendered, make_context, open_stage
+from .visibility import VisibilityReader
 
 IMPLICIT = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1", "Plane")
 UNSUPPORTED = ("NurbsCurves", "HermiteCurves", "NurbsPatch", "Volume", "TetMesh",
@@ -56,6 +57,8 @@ class _Reader:
         self.cameras: list[Usd.Prim] = []
         self.environment = None
         self.usdlux_lights = 0  # UsdLux light prims and MeshLightAPI gprims met (emissive materials are not)
+        self.vis = VisibilityReader(ctx.time)
+        self.visibility: dict[str, frozenset] = {}  # item name -> the visibility settings naming it
 
     # --- naming and materials -------------------------------------------------------------------
 
@@ -128,7 +131,9 @@ class _Reader:
                     ctx.warn("light", prim, "lights inside PointInstancer prototypes are skipped")
                 continue
             if prim.IsA(UsdGeom.Points) or prim.IsA(UsdGeom.BasisCurves):
+                n = len(into)
                 (curves.read_points if prim.IsA(UsdGeom.Points) else curves.read_curves)(self, prim, into, origin)
+                self.flag(prim, into[n:], origin)
                 it.PruneChildren()
                 continue
             if kind in UNSUPPORTED or prim.IsA(UsdGeom.Curves):
@@ -137,11 +142,25 @@ class _Reader:
                 continue
             if prim.IsA(UsdGeom.Mesh) or kind in IMPLICIT:
                 try:
+                    n = len(into)
                     self.gprim(prim, into, origin)
+                    self.flag(prim, into[n:], origin)
                 except (ValueError, TypeError, IndexError, RuntimeError) as e:  # malformed data: skip the prim
                     ctx.warn("gprim", prim, f"cannot be translated ({type(e).__name__}: {str(e)[:160]}); skipped")
             elif prim.IsA(UsdGeom.Gprim):
                 ctx.warn("unsupported", prim, f"{kind} prims are not supported; skipped")
+
+    def flag(self, prim: Usd.Prim, items: list, origin: Usd.Prim | None) -> None:
+        """Record the visibility flags of ``prim`` for the scene items it became. Inside a prototype
+        (``origin``) the instance's flags apply to all of it, so flags of its own are reported."""
+        flags = self.vis.settings(prim)
+        if origin is not None:
+            if flags != self.vis.settings(origin) and items:
+                self.ctx.warn("visibility", prim, "visibility flags inside an instance prototype are not supported; "
+                                                  "the instance's own flags apply to it all")
+            return
+        if flags:
+            self.visibility.update((item.name, flags) for item in items)
 
     def gprim(self, prim: Usd.Prim, into: list, origin: Usd.Prim | None) -> None:
         ctx = self.ctx
@@ -259,6 +278,7 @@ class _Reader:
             return
         path = str(prim.GetPath())
         self.items.append(InstanceSpec(self.name(path), path, gid, matrix(self.ctx.world(prim))))
+        self.flag(prim, self.items[-1:], None)
         self.ctx.report.instances.append(f"{path} -> {key[0]}")
 
     def _lights_in(self, prim: Usd.Prim) -> None:
@@ -285,9 +305,12 @@ class _Reader:
             self.ctx.warn("instancer", prim, "no prototype of this PointInstancer has geometry to render "
                                              "(prototypes must be defined prims, all their ancestors too); skipped")
         proto_of, matrices = proto_of[drawn], matrices[drawn]
-        self.items.append(PointInstancerSpec(str(prim.GetPath()), groups, self.names_for(str(prim.GetPath()),
-                                                                                          len(proto_of)),
+        names = self.names_for(str(prim.GetPath()), len(proto_of))
+        self.items.append(PointInstancerSpec(str(prim.GetPath()), groups, names,
                                              [gids[j] for j in proto_of.tolist()], matrices))
+        flags = self.vis.settings(prim)
+        if flags:
+            self.visibility.update((name, flags) for name in names)
         self.ctx.report.instances.append(f"{prim.GetPath()} (PointInstancer: {len(proto_of)} instances of "
                                          f"{len(gids)} prototypes)")
 
@@ -347,7 +370,7 @@ def read(path, *, frame=None, camera=None, resolution=None) -> StageSpec:
         file=str(path), up_axis=ctx.up_axis, meters_per_unit=ctx.meters_per_unit,
         time=None if ctx.time.IsDefault() else float(ctx.time.GetValue()), cameras=list(report.cameras),
         camera=sensor, items=r.items, materials=r.materials, integrator=integrator, spp=spp, report=report,
-        motion=motion)
+        motion=motion, visibility=r.visibility)
 
 
 def _wants_default_light(ctx: Context, settings: Usd.Prim | None, r: _Reader) -> bool:

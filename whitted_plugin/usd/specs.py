@@ -448,6 +448,8 @@ class StageSpec:
     spp: int
     report: Report = field(compare=False, repr=False)
     motion: Any = field(default=None, compare=False, repr=False)  # a usd.motion.MotionSpec, None: static
+    # item name -> the visibility settings (hide_camera, ..., holdout) that name it (usd.visibility)
+    visibility: dict = field(default_factory=dict)
 
     # --- views ---------------------------------------------------------------------------------
 
