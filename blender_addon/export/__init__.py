@@ -18,13 +18,12 @@ from dataclasses import dataclass, field
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdRender
 
 from .. import schema
-from . import camera, light, material, mesh, motion, points, world
+from . import camera, light, material, mesh, motion, points, visibility, world
 from .names import NameTable
 
 MESH_TYPES = {"MESH", "CURVE", "CURVES_LEGACY", "SURFACE", "META", "FONT"}
 SKIPPED_TYPES = {"VOLUME": "volumes"}
 WRITTEN_TYPES = {*MESH_TYPES, "LIGHT", "POINTCLOUD", "CURVES", *SKIPPED_TYPES}  # SKIPPED_TYPES: only noted
-RAY_VISIBILITY = ("camera", "shadow", "glossy", "transmission")
 OBJECT_NAME = "userProperties:blender:object_name"  # as Blender's own exporter writes it
 
 
@@ -157,11 +156,11 @@ def _write_scene(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_p
 
 
 def _write_instances(layer: Sdf.Layer, instances: list[tuple]) -> None:
-    """The instances (path, prototype, matrix, object name), written straight into ``layer`` in
+    """The instances (path, prototype, matrix, object name, visibility flags), written straight into ``layer`` in
     one change block, with no stage open on it: through the Usd API every new instanceable prim
     recomposes the stage's instancing (10,000 instances: 79 s of CPU; so: 1 s)."""
     with Sdf.ChangeBlock():
-        for path, proto, matrix, name in instances:
+        for path, proto, matrix, name, flags in instances:
             prim = Sdf.CreatePrimInLayer(layer, path)
             prim.specifier, prim.typeName, prim.instanceable = Sdf.SpecifierDef, "Xform", True
             prim.referenceList.Prepend(Sdf.Reference(primPath=proto))
@@ -169,6 +168,7 @@ def _write_instances(layer: Sdf.Layer, instances: list[tuple]) -> None:
             Sdf.AttributeSpec(prim, "xformOpOrder", Sdf.ValueTypeNames.TokenArray,
                               Sdf.VariabilityUniform).default = ["xformOp:transform"]
             Sdf.AttributeSpec(prim, OBJECT_NAME, Sdf.ValueTypeNames.String).default = name
+            visibility.author_spec(prim, flags)
 
 
 class _ObjectWriter:
@@ -184,7 +184,8 @@ class _ObjectWriter:
         self.light_scale = mpu * mpu  # Cycles' light falloff is in scene units; USD's in metres
         self.uses: dict[tuple, int] = {}
         self.written: dict[tuple, Sdf.Path | None] = {}
-        self.instances: list[tuple] = []  # (path, prototype, matrix, object name): see _write_instances
+        self.instances: list[tuple] = []  # (path, prototype, matrix, object name, flags): see _write_instances
+        self.held_out = visibility.held_out_objects(getattr(depsgraph, "view_layer", None))
 
     def write(self, inst) -> None:
         obj, summary = inst.object, self.summary
@@ -199,9 +200,11 @@ class _ObjectWriter:
             if light.write(self.stage, base, obj, matrix, self.light_scale, summary.warnings):
                 summary.lights += 1
             return
+        flags = visibility.attributes(obj, _name(obj), self.held_out, summary.warnings)
         if obj.type in ("POINTCLOUD", "CURVES"):
             xf = UsdGeom.Xform.Define(self.stage, base)
             _set_matrix(xf, matrix)
+            visibility.author(xf.GetPrim(), flags)
             if obj.type == "POINTCLOUD":
                 summary.meshes += points.write(self.stage, f"{base}/points", obj, self.materials)
                 return
@@ -216,7 +219,7 @@ class _ObjectWriter:
         if self.uses.get(key, 0) > 1:
             proto = self._prototype(key, obj)
             if proto is not None:
-                self.instances.append((base, proto, camera.gf_matrix(matrix), _name(obj)))
+                self.instances.append((base, proto, camera.gf_matrix(matrix), _name(obj), flags))
                 summary.instances += 1
             return
         xf = UsdGeom.Xform.Define(self.stage, base)
@@ -224,6 +227,7 @@ class _ObjectWriter:
         if mesh.write(self.stage, f"{base}/mesh", obj, self.depsgraph, self.materials, summary.warnings):
             summary.meshes += 1
         xf.GetPrim().CreateAttribute(OBJECT_NAME, Sdf.ValueTypeNames.String).Set(_name(obj))
+        visibility.author(xf.GetPrim(), flags)
 
     def _prototype(self, key: tuple, obj) -> Sdf.Path | None:
         """The prototype of ``key`` (written on first use): an Xform holding the mesh, so that the
@@ -307,28 +311,10 @@ def _name(obj) -> str:
 
 
 def _visible(inst, obj, warnings: list[str]) -> bool:
-    """The view layer's visibility has been applied by the depsgraph; honour the per-object switches.
-
-    Whitted's rays have no per-object visibility: an object hidden from the camera is left out (of
-    shadows and reflections too), and the other ray visibility switches and holdout are noted."""
+    """The view layer's visibility has been applied by the depsgraph; honour the object's render switch.
+    (Its ray visibility and holdout are written as attributes: :mod:`.visibility`.)"""
     original = obj.original if obj.original is not None else obj
-    if getattr(original, "hide_render", False) or not inst.show_self:
-        return False
-    if obj.type == "LIGHT":
-        return True
-    flags = {f: bool(getattr(obj, f"visible_{f}", True)) for f in RAY_VISIBILITY}
-    if not flags["camera"]:
-        if any(flags.values()):
-            warnings.append(f"object '{_name(obj)}': hidden from the camera, so left out of shadows and "
-                            "reflections too (Whitted has no per-ray visibility)")
-        return False
-    off = [f for f, on in flags.items() if not on]
-    if off:
-        warnings.append(f"object '{_name(obj)}': {', '.join(off)} visibility off is ignored "
-                        "(Whitted has no per-ray visibility)")
-    if getattr(obj, "is_holdout", False):
-        warnings.append(f"object '{_name(obj)}': holdout is ignored; it renders as a surface")
-    return True
+    return not getattr(original, "hide_render", False) and bool(inst.show_self)
 
 
 def _note_particles(obj, warnings: list[str]) -> None:

@@ -289,8 +289,8 @@ def fisheye(scene, out: Path) -> dict:
 
 
 def notes(scene, out: Path) -> dict:
-    """The export's notes: visibility switches, a mix shader, a bump node, hair curves drawn as
-    ribbons in Cycles; and the render UV map of a mesh with two."""
+    """The export's notes (visibility switches give none: they are written), a mix shader, a bump node,
+    hair curves drawn as ribbons in Cycles; and the render UV map of a mesh with two."""
     studio(scene, principled("grey", (0.5, 0.5, 0.5)), lambda s: add_light(s, "POINT", (2, -2, 4), energy=1000.0))
     comparable_settings(scene)
     bpy.data.objects["box"].visible_shadow = False

@@ -97,13 +97,12 @@ def test_export_notes_name_the_object_or_material_and_what_is_approximated(expor
     def has(*words):
         return any(all(w in n for w in words) for n in notes)
 
-    assert has("'box'", "shadow visibility off is ignored")
-    assert has("'box2'", "hidden from the camera")
+    assert not has("visibility")  # shadow and camera visibility are honoured (tests/blender/test_visibility.py)
     assert has("material 'mixed'", "shader mix")
     assert has("material 'mixed'", "Bump")
     assert has("'hair'", "hair curves render as round tubes", "not as ribbons")
     assert len(notes) == len(set(notes))
-    assert "box2" not in export_job["notes"]["objects"]
+    assert "box2" in export_job["notes"]["objects"]  # hidden from the camera only: it still casts shadows
 
 
 def test_meshes_carry_the_render_uv_map_not_the_active_one(export_job):
