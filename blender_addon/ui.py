@@ -197,6 +197,32 @@ class WHITTED_RENDER_PT_motion_blur(WhittedButtonsPanel, bpy.types.Panel):
         col.prop(context.scene.whitted, "time_samples")
 
 
+class WHITTED_OBJECT_PT_visibility_rays(WhittedButtonsPanel, bpy.types.Panel):
+    """Object > Visibility > Ray Visibility and Holdout, which Blender's panel draws for EEVEE only and
+    Cycles in its own panels (written by ``export/visibility.py``)."""
+
+    bl_label = "Ray Visibility"
+    bl_context = "object"
+    bl_parent_id = "OBJECT_PT_visibility"
+    GEOMETRY = {"MESH", "CURVE", "SURFACE", "META", "FONT", "CURVES", "POINTCLOUD"}  # noqa: RUF012
+
+    @classmethod
+    def poll(cls, context):
+        return context.object is not None and context.object.type in cls.GEOMETRY and super().poll(context)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        ob = context.object
+        col = layout.column(heading="Ray Visibility")
+        col.prop(ob, "visible_camera", text="Camera", toggle=False)
+        col.prop(ob, "visible_glossy", text="Glossy", toggle=False)
+        col.prop(ob, "visible_transmission", text="Transmission", toggle=False)
+        col.prop(ob, "visible_shadow", text="Shadow", toggle=False)
+        col = layout.column(heading="Mask")
+        col.prop(ob, "is_holdout", toggle=False)
+
+
 class WhittedPassesPanel(WhittedButtonsPanel):
     bl_context = "view_layer"
     bl_parent_id = "VIEWLAYER_PT_layer_passes"
@@ -230,7 +256,7 @@ class WHITTED_VIEWLAYER_PT_passes_light(WhittedPassesPanel, bpy.types.Panel):
 
 classes = (WHITTED_RENDER_PT_sampling, WHITTED_RENDER_PT_tracing, WHITTED_RENDER_PT_film,
            WHITTED_RENDER_PT_motion_blur, WHITTED_RENDER_PT_performance, WHITTED_MATERIAL_PT_whitted,
-           WHITTED_VIEWLAYER_PT_passes_data, WHITTED_VIEWLAYER_PT_passes_light)
+           WHITTED_VIEWLAYER_PT_passes_data, WHITTED_VIEWLAYER_PT_passes_light, WHITTED_OBJECT_PT_visibility_rays)
 
 
 def register():

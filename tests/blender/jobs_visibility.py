@@ -73,7 +73,10 @@ VARIANTS = {
 def job_visibility(out: Path, zip_path: str) -> dict:
     install(zip_path)
     scene = bpy.context.scene
-    res: dict = {"renders": {}}
+    panel = getattr(bpy.types, "WHITTED_OBJECT_PT_visibility_rays", None)
+    res: dict = {"renders": {}, "panel": None if panel is None else {
+        "parent": panel.bl_parent_id, "engines": sorted(panel.COMPAT_ENGINES),
+        "parent_shown": "WHITTED" in bpy.types.OBJECT_PT_visibility.COMPAT_ENGINES}}
     for case, (base, switch) in VARIANTS.items():
         SCENES[base](scene)
         comparable_settings(scene)

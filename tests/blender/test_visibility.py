@@ -44,8 +44,13 @@ def test_each_visibility_switch_matches_cycles_within_3_percent(visibility_job, 
 
 def test_diffuse_and_volume_visibility_change_nothing_and_say_so(visibility_job):
     whitted, plain = (_rgba(visibility_job, "no_whitted_ray", tag) for tag in ("whitted", "plain"))
-    np.testing.assert_array_equal(whitted, plain)
+    # The same scene rebuilt (new data-blocks) differs by a rounding at most.
+    np.testing.assert_allclose(whitted, plain, rtol=1e-6, atol=1e-6)
     reported = visibility_job["renders"]["no_whitted_ray"]["last"]["reported"]
     assert any("'ball'" in n and "diffuse and volume scatter visibility off changes nothing" in n
                for n in reported), reported
     assert not any("per-ray visibility" in n for c in CASES for n in visibility_job["renders"][c]["last"]["reported"])
+
+
+def test_the_ray_visibility_switches_have_a_panel_under_object_visibility(visibility_job):
+    assert visibility_job["panel"] == {"parent": "OBJECT_PT_visibility", "engines": ["WHITTED"], "parent_shown": True}
