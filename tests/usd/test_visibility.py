@@ -88,3 +88,29 @@ def test_the_integrator_gets_the_flagged_ids_and_the_instance_stays_an_instance(
     d["sensor"]["film"].update(width=32, height=24)
     image = np.array(mi.render(mi.load_dict(d), spp=1))
     assert np.isfinite(image).all()
+
+
+def test_a_point_instancers_flags_reach_every_instance_it_draws(write_usda):
+    path = write_usda("pi.usda", '''def PointInstancer "scatter"
+{
+    bool whitted:visibility:camera = false
+    rel prototypes = [</scatter/protos/ball>]
+    int[] protoIndices = [0, 0, 0]
+    point3f[] positions = [(0, 0, 0), (2, 0, 0), (4, 0, 0)]
+    def Scope "protos"
+    {
+        def Sphere "ball"
+        {
+            double radius = 0.5
+        }
+    }
+}
+def SphereLight "light"
+{
+    float inputs:intensity = 100
+}
+''')
+    spec = usd.read(path)
+    d = build.scene_dict(spec)
+    names = d["integrator"]["hide_camera"].split(",")
+    assert len(names) == 3 and all(d[n]["type"] == "instance" for n in names)  # kept as instances, by id
