@@ -64,17 +64,27 @@ class VisibilityReader:
             out.update((f, on) for f in flags)
         return out
 
-    def resolved(self, prim: Usd.Prim) -> dict[str, bool]:
-        """The flags in force on ``prim``: its own over its parent's."""
+    def _entry(self, prim: Usd.Prim) -> tuple[dict, frozenset]:
+        """(flags in force, the settings they make) on ``prim``: its own over its parent's. A prim that
+        authors none shares its parent's entry (most prims: one lookup of its authored names)."""
         path = prim.GetPath()
         got = self._resolved.get(path)
         if got is None:
             parent = prim.GetParent()
-            got = dict(self.resolved(parent)) if parent and not parent.IsPseudoRoot() else {}
-            got.update(self.own(prim))
+            up = self._entry(parent) if parent and not parent.IsPseudoRoot() else ({}, frozenset())
+            own = self.own(prim)
+            if own:
+                flags = {**up[0], **own}
+                got = (flags, frozenset(FLAGS[f] for f, on in flags.items() if on))
+            else:
+                got = up
             self._resolved[path] = got
         return got
 
+    def resolved(self, prim: Usd.Prim) -> dict[str, bool]:
+        """The flags in force on ``prim``: flag -> on."""
+        return dict(self._entry(prim)[0])
+
     def settings(self, prim: Usd.Prim) -> frozenset[str]:
         """The integrator settings that must name ``prim``'s shapes (empty for most prims)."""
-        return frozenset(FLAGS[f] for f, on in self.resolved(prim).items() if on)
+        return self._entry(prim)[1]
