@@ -81,10 +81,6 @@ class VisibilityReader:
             self._resolved[path] = got
         return got
 
-    def resolved(self, prim: Usd.Prim) -> dict[str, bool]:
-        """The flags in force on ``prim``: flag -> on."""
-        return dict(self._entry(prim)[0])
-
     def settings(self, prim: Usd.Prim) -> frozenset[str]:
         """The integrator settings that must name ``prim``'s shapes (empty for most prims)."""
         return self._entry(prim)[1]
