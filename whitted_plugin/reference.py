@@ -221,11 +221,24 @@ ROUGH_BSDFS = {
 }
 
 
-def glossy_scene(width: int, height: int) -> dict:
+# whitted_bsdf with its Phong lobe as a glossy lobe: diffuse + Phong, Phong over Fresnel glass, Phong alone.
+PHONG_BSDFS = {
+    "phong_diffuse": {"type": "whitted_bsdf", "diffuse_reflectance": _rgb([0.2, 0.3, 0.6]),
+                      "specular_reflectance": 0.4, "exponent": 30.0, "glossy_reflection": True},
+    "phong_glass": {"type": "whitted_bsdf", "diffuse_reflectance": 0.0, "specular_reflectance": 0.3,
+                    "exponent": 60.0, "reflectivity": 1.0, "transmittance": 1.0, "eta": 1.5, "fresnel": True,
+                    "glossy_reflection": True},
+    "phong_metal": {"type": "whitted_bsdf", "diffuse_reflectance": 0.0, "specular_reflectance": _rgb([0.9, 0.7, 0.4]),
+                    "exponent": 40.0, "glossy_reflection": True},
+}
+
+
+def glossy_scene(width: int, height: int, bsdfs: dict | None = None) -> dict:
     """The glossy rays' comparison scene: a rough conductor, dielectric and plastic sphere (GGX, alpha
-    0.2) side by side on a checkered diffuse floor, lit by a point light, a small area light and a
-    constant environment (every kind of emitter the glossy rays' MIS weights treat); box filter,
-    independent sampler, no integrator. The conductor is on the right of the frame, the plastic on the left."""
+    0.2; or the three ``bsdfs``, e.g. :data:`PHONG_BSDFS`) side by side on a checkered diffuse floor,
+    lit by a point light, a small area light and a constant environment (every kind of emitter the
+    glossy rays' MIS weights treat); box filter, independent sampler, no integrator. The conductor
+    (the last BSDF) is on the right of the frame, the plastic (the first) on the left."""
     sensor = {
         "type": "perspective", "fov": 55,
         "to_world": mi.ScalarTransform4f().look_at([0, 1.2, -4.2], [0, 0.6, 0], [0, 1, 0]),
@@ -242,8 +255,9 @@ def glossy_scene(width: int, height: int) -> dict:
                   "to_world": mi.ScalarTransform4f().translate([-1.5, 2.5, -1]).rotate([1, 0, 0], 90).scale(0.6)},
         "sky": {"type": "constant", "radiance": 0.3},
     }
-    for x, name in zip((-1.7, 0.0, 1.7), ROUGH_BSDFS, strict=True):
-        scene[name] = {"type": "sphere", "center": [x, 0.8, 0.0], "radius": 0.75, "bsdf": ROUGH_BSDFS[name]}
+    bsdfs = ROUGH_BSDFS if bsdfs is None else bsdfs
+    for x, name in zip((-1.7, 0.0, 1.7), bsdfs, strict=True):
+        scene[name] = {"type": "sphere", "center": [x, 0.8, 0.0], "radius": 0.75, "bsdf": bsdfs[name]}
     return scene
 
 

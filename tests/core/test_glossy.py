@@ -112,3 +112,71 @@ def test_principled_ignores_the_lobe_types_so_it_spawns_no_glossy_rays():
     assert not spawns_glossy(b)
     assert not spawns_glossy(mi.load_dict({"type": "blendbsdf", "weight": 0.5, "bsdf_0": {"type": "diffuse"},
                                             "bsdf_1": {"type": "principled"}}))
+
+
+def _phong(glossy_reflection: bool = True, **kw) -> mi.BSDF:
+    return mi.load_dict({"type": "whitted_bsdf", "diffuse_reflectance": 0.3, "specular_reflectance": 0.5,
+                         "exponent": 30.0, "reflectivity": 0.3, "glossy_reflection": glossy_reflection, **kw})
+
+
+def test_whitted_bsdf_spawns_glossy_rays_only_with_glossy_reflection_and_samples_its_phong_lobe_alone():
+    from whitted_plugin.integrators.glossy import Glossy, notes
+
+    assert not spawns_glossy(_phong(False))
+    assert "glossy_reflection" in notes([_phong(False)], Glossy(2, 4, 3, False))[0]
+    b = _phong()
+    assert spawns_glossy(b) and _glossy_only(b)
+    assert spawns_glossy(mi.load_dict({"type": "blendbsdf", "weight": 0.5, "bsdf_0": {"type": "diffuse"}, "bsdf_1": b}))
+    # sample()'s weight is eval / pdf of the glossy-only context (the glossy rays' throughput f cos / pdf)
+    rng, si = mi.PCG32(512), _frame(512)
+    ctx = mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY)
+    bs, w = b.sample(ctx, si, rng.next_float32(), mi.Point2f(rng.next_float32(), rng.next_float32()))
+    f, pdf = b.eval_pdf(ctx, si, bs.wo)
+    ok = np.array(bs.pdf) > 0
+    assert ok.mean() > 0.8 and np.all(np.array(bs.sampled_type)[ok] == int(mi.BSDFFlags.GlossyReflection))
+    assert np.allclose(np.array(bs.pdf)[ok], np.array(pdf)[ok], rtol=1e-4)
+    assert np.allclose(np.array(w)[:, ok], (np.array(f) / np.maximum(np.array(pdf), 1e-30))[:, ok], rtol=1e-4)
+
+
+@pytest.mark.parametrize("exponent", [10.0, 200.0])
+def test_whitted_bsdf_phong_lobe_pdf_matches_its_samples_chi2(exponent, tmp_path, monkeypatch):
+    """Mitsuba's chi^2 test of sample() against pdf() under a glossy-only context (ires 16: a sharp
+    lobe's cells need a fine integration of the pdf); the pdf's integral is the fraction of valid
+    samples (directions below the horizon are dropped by both)."""
+    import drjit as dr
+    from mitsuba.chi2 import BSDFAdapter, ChiSquareTest, SphericalDomain
+
+    monkeypatch.chdir(tmp_path)  # a rejected test writes chi2_data.py to the working directory
+    d = {"type": "whitted_bsdf", "diffuse_reflectance": 0.3, "specular_reflectance": 0.5, "exponent": exponent,
+         "glossy_reflection": True}
+    sample, pdf = BSDFAdapter("whitted_bsdf", d, wi=dr.normalize(mi.Vector3f(0.6, 0.1, 0.79)),
+                              ctx=mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY))
+    chi2 = ChiSquareTest(domain=SphericalDomain(), sample_func=sample, pdf_func=pdf, sample_dim=3,
+                         sample_count=200_000, res=51, ires=16)
+    assert chi2.run(), chi2.messages
+
+
+def test_phong_glossy_rays_match_path_on_diffuse_glass_and_metal_phong():
+    """whitted_bsdf with glossy_reflection (Phong over diffuse, over Fresnel glass, alone) against path
+    with the glossy wrapper. max_depth 5: at 3 the Fresnel sphere's inner chains under the constant
+    sky are cut one bounce apart by the two integrators (whitted 2 % darker with or without glossy
+    rays; at 6 they agree); one glossy ray per hit keeps the tree small. Without glossy rays whitted
+    misses what the Phong lobes reflect of the scene, and the same test sees it."""
+    D, spp_w, spp_p = 5, 256, 4096
+    whitted = {"type": "whitted", "max_depth": D, "glossy_depth": D, "glossy_samples": 1}
+    path = {"type": "path", "max_depth": D + 1, "rr_depth": 100}
+    scene = reference.glossy_scene(30, 12, reference.PHONG_BSDFS)
+    mp, vp = moments(mi.load_dict(reference.whittedize(reference.with_integrator(scene, path), glossy=True)),
+                     path, spp_p, seed=1)
+    for depth in (D, 0):
+        w = dict(whitted, glossy_depth=depth)
+        mw, vw = moments(mi.load_dict(reference.with_integrator(scene, w)), w, spp_w, seed=3)
+        rel_mean = (mw.mean() - mp.mean()) / mp.mean()
+        var = vp + vw * (spp_p / spp_w) + spp_p * (1e-5 * mp) ** 2
+        passed, p, n, _ = sidak_z_test(mp, var, mw, spp_p, min_hits=30.0)
+        if depth == 0:
+            assert rel_mean < -0.05 and not passed
+            continue
+        assert abs(rel_mean) < 5e-3, f"mean differs by {rel_mean:.3%}"
+        assert n > 0.5 * mp.size
+        assert passed, f"per-pixel Z-test failed: Sidak-corrected p = {p:.3g} over {n} pixel-channels"

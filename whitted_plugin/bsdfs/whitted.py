@@ -51,6 +51,13 @@ def define() -> type:
              ``true``: the weights are :math:`k_s F` and :math:`k_t (1 - F)` with the exact
              unpolarised dielectric Fresnel reflectance :math:`F` (1 under total internal reflection).
              (Default: false)
+         * - glossy_reflection
+           - |bool|
+           - ``false``: the Phong lobe is the seed's highlight of the lights (shadow rays only).
+             ``true``: the ``whitted`` integrator treats it as a glossy lobe, as it does a
+             ``roughconductor``: its first ``glossy_depth`` hits spawn rays importance-sampled from
+             the normalised Blinn-Phong lobe, combined with the shadow rays by MIS. The BSDF's own
+             values are the same either way. (Default: false)
 
         The seed's model is :math:`c = c_r c_a + \sum_i S_i (c_r c_l \max(0, n\cdot l) + c_l c_p
         \max(0, h\cdot n)^p) + k_s\,\mathrm{trace}(r) + k_t\,\mathrm{trace}(t)`. As a Mitsuba BSDF
@@ -88,6 +95,7 @@ def define() -> type:
             self.exponent = ScalarParam(props.get("exponent", 32.0), "exponent")
             self.eta = ScalarParam(props.get("eta", 1.5), "eta")
             self.fresnel = bool(props.get("fresnel", False))
+            self.glossy_reflection = bool(props.get("glossy_reflection", False))  # read by integrators/glossy.py
             self._check()
             self._set_components()
 

@@ -20,11 +20,12 @@ the seed's), and the glossy rays gather only the light the scene reflects (their
 is 0, the environment's 1, as it is not sampled by shadow rays): the two never estimate the same light.
 
 Only BSDFs whose every glossy node restricts its sampling and evaluation to the lobe types of the
-context spawn glossy rays (:data:`HONOURS_TYPES`). Mitsuba 3.9's ``principled`` ignores the
-context (measured: a ``Glossy``-only context still samples and evaluates its diffuse lobe), a
-``mask`` forces its opacity to 0 without its null lobe, and the seed's Phong highlight of
-``whitted_bsdf`` is a highlight of the lights (Whitted's model), not a reflection: those stay lit by
-shadow rays only.
+context spawn glossy rays (:data:`HONOURS_TYPES`, and ``whitted_bsdf`` with ``glossy_reflection``:
+its sampling, evaluation and pdf follow the context too, see tests/core/test_glossy.py). Mitsuba
+3.9's ``principled`` ignores the context (measured: a ``Glossy``-only context still samples and
+evaluates its diffuse lobe), a ``mask`` forces its opacity to 0 without its null lobe, and by
+default the seed's Phong highlight of ``whitted_bsdf`` is a highlight of the lights (Whitted's
+model), not a reflection: those stay lit by shadow rays only.
 """
 
 from __future__ import annotations
@@ -58,16 +59,23 @@ def has_glossy(bsdf: mi.BSDF) -> bool:
     return any(int(bsdf.flags(k)) & GLOSSY for k in range(bsdf.component_count()))
 
 
+def _honours(node: mi.BSDF) -> bool:
+    """Whether ``node`` itself samples and evaluates only the context's lobe types and is meant to
+    spawn glossy rays (one of :data:`HONOURS_TYPES`, or a ``whitted_bsdf`` with ``glossy_reflection``)."""
+    return node.class_name() in HONOURS_TYPES or bool(getattr(node, "glossy_reflection", False))
+
+
 def spawns_glossy(bsdf: mi.BSDF) -> bool:
     """Whether ``bsdf`` has glossy lobes that can be sampled and evaluated on their own: every node
-    of its tree that has glossy lobes is one of :data:`HONOURS_TYPES`."""
+    of its tree that has glossy lobes is one of :data:`HONOURS_TYPES` (or a ``whitted_bsdf`` with
+    ``glossy_reflection``)."""
     if not has_glossy(bsdf):
         return False
 
     def ok(node) -> bool:
         if not has_glossy(node):
             return True
-        return node.class_name() in HONOURS_TYPES and all(ok(c) for c in _nested(node))
+        return _honours(node) and all(ok(c) for c in _nested(node))
 
     return ok(bsdf)
 
@@ -175,14 +183,15 @@ class Glossy:
 _WHY_NOT = {
     "Principled": "Mitsuba's principled samples and evaluates every lobe whatever the context's lobe types",
     "PrincipledThin": "Mitsuba's principledthin samples and evaluates every lobe whatever the context's lobe types",
-    "WhittedBSDF": "the seed's Phong term is a highlight of the lights, Whitted's model",
+    "WhittedBSDF": "the seed's Phong term is a highlight of the lights, Whitted's model; glossy_reflection "
+                   "true makes it a glossy lobe",
     "MaskBSDF": "a mask sampled without its null lobe is opaque",
 }
 
 
 def _culprit(bsdf: mi.BSDF) -> mi.BSDF:
     """The first node of ``bsdf``'s tree with glossy lobes that is not one of :data:`HONOURS_TYPES`."""
-    if bsdf.class_name() not in HONOURS_TYPES:
+    if not _honours(bsdf):
         return bsdf
     for child in _nested(bsdf):
         if has_glossy(child) and not spawns_glossy(child):
