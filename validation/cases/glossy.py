@@ -8,11 +8,17 @@ with its shadow rays by MIS; ``path`` renders the same scene with every BSDF in 
 glossy direction finds to the emitter samples), with ``max_depth + 1`` and no Russian roulette, so
 it computes the same transport with another split between the strategies. Both are noisy: the
 per-pixel Z-test uses both variances, and the mean error is judged against the noise of both.
+
+``mitsuba_path_glossy_phong`` is the same comparison for ``whitted_bsdf`` with ``glossy_reflection``
+(:data:`~whitted_plugin.reference.PHONG_BSDFS`: Phong over diffuse, over Fresnel glass, alone), at
+``max_depth`` 5 with one glossy ray per hit: at 3 or 4 the two integrators cut the Fresnel sphere's
+inner chains under the constant sky one bounce apart (whitted 2 % darker at 3, with or without glossy
+rays; they agree from 6), which is not what this case is about.
 """
 
 from __future__ import annotations
 
-from whitted_plugin.reference import glossy_scene, whittedize
+from whitted_plugin.reference import PHONG_BSDFS, glossy_scene, whittedize
 
 from .. import render as R
 from ..case import Case, Outcome, Quality
@@ -26,15 +32,22 @@ SPP_FACTORS = {"quick": (4, 32), "full": (2, 8)}  # (whitted, path) per suite; a
 # underestimated a heavy-tailed pixel's variance (min p 2e-6 against 3.2e-6 wanted; 4x more: 3.8e-4)
 
 
-def _scene(res: int) -> dict:
-    return glossy_scene(res, max(8, round(0.45 * res)))
+PHONG_DEPTH = 5
+PHONG_SPP_FACTORS = {"quick": (8, 32), "full": (4, 8)}  # one glossy ray per hit: more eye samples
 
 
-def against_path(q: Quality) -> Outcome:
-    scene = _scene(q.res)
-    whitted = {"type": "whitted", "max_depth": MAX_DEPTH, "glossy_depth": MAX_DEPTH, "glossy_samples": 4}
-    path = {"type": "path", "max_depth": MAX_DEPTH + 1, "rr_depth": 10 * (MAX_DEPTH + 1)}
-    k_test, k_ref = SPP_FACTORS.get(q.name, (1, 1))
+def _scene(res: int, bsdfs: dict | None = None) -> dict:
+    return glossy_scene(res, max(8, round(0.45 * res)), bsdfs)
+
+
+def against_path(q: Quality, bsdfs: dict | None = None) -> Outcome:
+    phong = bsdfs is not None
+    scene = _scene(q.res, bsdfs)
+    depth = PHONG_DEPTH if phong else MAX_DEPTH
+    samples = 1 if phong else 4
+    whitted = {"type": "whitted", "max_depth": depth, "glossy_depth": depth, "glossy_samples": samples}
+    path = {"type": "path", "max_depth": depth + 1, "rr_depth": 10 * (depth + 1)}
+    k_test, k_ref = (PHONG_SPP_FACTORS if phong else SPP_FACTORS).get(q.name, (1, 1))
     w = R.render_moments(scene, whitted, k_test * q.spp_test, seed=0)
     p = R.render_moments(whittedize(scene, glossy=True), path, k_ref * q.spp_ref, seed=1)
     off = R.render_moments(scene, dict(whitted, glossy_depth=0), q.spp_test, seed=2)
@@ -44,7 +57,7 @@ def against_path(q: Quality) -> Outcome:
                  Metric("glossy_depth 0: mean (whitted - path) / path", signed_mean_relative_error(off.mean, p.mean),
                         None, "info", "the scene's light the rough lobes reflect, which shadow rays alone miss")],
         comparisons=comparisons,
-        notes=[f"whitted {w.seconds:.1f} s (glossy_depth {MAX_DEPTH}, 4 glossy samples), wrapped path "
+        notes=[f"whitted {w.seconds:.1f} s (glossy_depth {depth}, {samples} glossy samples), wrapped path "
                f"{p.seconds:.1f} s"])
 
 
@@ -54,4 +67,10 @@ CASES = [
          "environment: whitted with glossy rays at every hit (max_depth 4, 4 glossy samples, MIS with the shadow "
          "rays) against path (max_depth 5, no Russian roulette) sampling only the delta and glossy lobes; per-pixel "
          "Z-test and mean error within noise.", against_path),
+    Case("mitsuba_path_glossy_phong", "Mitsuba path",
+         "whitted_bsdf with glossy_reflection (Phong over diffuse, over Fresnel glass, and alone) under a point "
+         "light, an area light and a constant environment: whitted with one glossy ray per hit at every hit "
+         "(max_depth 5, MIS with the shadow rays) against path (max_depth 6, no Russian roulette) sampling only "
+         "the delta and glossy lobes; per-pixel Z-test and mean error within noise.",
+         lambda q: against_path(q, PHONG_BSDFS)),
 ]
