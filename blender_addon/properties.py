@@ -104,6 +104,9 @@ class WhittedMaterialSettings(bpy.types.PropertyGroup):
                             description="Phong exponent of the highlight")
     fresnel: BoolProperty(name="Fresnel", default=True,
                           description="Weight reflection and refraction by the exact dielectric Fresnel term")
+    glossy_reflection: BoolProperty(name="Glossy Highlight", default=False,
+                                    description="The Phong highlight also reflects the scene: it sends glossy "
+                                                "rays (render setting Glossy Depth), not only shadow rays")
 
 
 classes = (WhittedRenderSettings, WhittedMaterialSettings)

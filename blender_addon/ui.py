@@ -163,6 +163,7 @@ class WHITTED_MATERIAL_PT_whitted(WhittedButtonsPanel, bpy.types.Panel):
         col.prop(m, "ior")
         col.prop(m, "exponent")
         col.prop(m, "fresnel")
+        col.prop(m, "glossy_reflection")
 
 
 class WHITTED_RENDER_PT_film(WhittedButtonsPanel, bpy.types.Panel):

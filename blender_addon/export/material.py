@@ -48,6 +48,7 @@ class WhittedParams:
     transmittance: tuple = (0.0, 0.0, 0.0)
     eta: float = 1.5
     fresnel: bool = False
+    glossy: bool = False  # whitted_bsdf's glossy_reflection: the Phong lobe spawns glossy rays
     emission: tuple = (0.0, 0.0, 0.0)
     # For the UsdPreviewSurface written beside them:
     metallic: float = 0.0
@@ -237,6 +238,7 @@ def _override(mat, p: WhittedParams) -> WhittedParams:
         return p
     return replace(p, reflectivity=_rgb(settings.reflectivity), transmittance=_rgb(settings.transmittance),
                    eta=float(settings.ior), exponent=float(settings.exponent), fresnel=bool(settings.fresnel),
+                   glossy=bool(settings.glossy_reflection),
                    specular=p.specular if max(p.specular) > 0 else (0.04,) * 3)
 
 
@@ -281,6 +283,7 @@ WHITTED_ATTRS = {  # USD attribute -> (WhittedParams field, type)
     "whitted:transmittance": ("transmittance", Sdf.ValueTypeNames.Color3f),
     "whitted:eta": ("eta", Sdf.ValueTypeNames.Float),
     "whitted:fresnel": ("fresnel", Sdf.ValueTypeNames.Bool),
+    "whitted:glossy": ("glossy", Sdf.ValueTypeNames.Bool),
 }
 
 

@@ -109,3 +109,12 @@ def test_whitted_attributes_keep_their_meaning(write_usda):
     assert bsdf["reflectivity"]["value"] == pytest.approx([0.3, 0.3, 0.3]) and bsdf["exponent"] == 50.0
     assert bsdf["fresnel"] is False
     assert bsdf["diffuse_reflectance"]["value"] == pytest.approx([0.5, 0.4, 0.3])
+
+
+def test_whitted_glossy_attribute_makes_the_phong_lobe_spawn_glossy_rays(write_usda):
+    from whitted_plugin.integrators.glossy import spawns_glossy
+
+    bsdf = _bsdf(write_usda, material_attrs="bool whitted:glossy = 1")
+    assert bsdf["type"] == "whitted_bsdf" and bsdf["glossy_reflection"] is True
+    assert spawns_glossy(mi.load_dict(bsdf))
+    assert "glossy_reflection" not in _bsdf(write_usda, material_attrs="bool whitted:fresnel = 0")

@@ -23,7 +23,9 @@ Mapping (documented in docs/usd.md, "Materials as Cycles reads them"):
 * Project parameters: attributes ``whitted:diffuse``, ``whitted:specular`` (color3f),
   ``whitted:exponent``, ``whitted:eta`` (float), ``whitted:reflectivity``, ``whitted:transmittance``
   (color3f or float), ``whitted:fresnel`` (bool) on the Material prim or its surface shader
-  override the values derived above, so an author can ask for Whitted's exact k_s, k_t, eta, p.
+  override the values derived above, so an author can ask for Whitted's exact k_s, k_t, eta, p;
+  ``whitted:glossy`` (bool) is ``whitted_bsdf``'s ``glossy_reflection`` (the Phong lobe spawns glossy
+  rays, docs/glossy.md).
   ``whitted:filter = "nearest"`` on a ``UsdUVTexture`` selects nearest-texel lookups.
 * Around either model: ``opacityThreshold > 0`` is a cut-out (Mitsuba ``mask``, opacity >=
   threshold), ``normal`` maps wrap the BSDF in Mitsuba's ``normalmap``, ``emissiveColor`` makes the
@@ -53,7 +55,7 @@ from .stage import Context
 GREY = (0.18, 0.18, 0.18)  # UsdPreviewSurface's diffuseColor fallback
 MIRROR_ROUGHNESS = 0.3  # no mirror ray at or above this roughness
 SURFACE_IDS = ("UsdPreviewSurface", materialx.PREVIEW_SURFACE, *materialx.SURFACES)  # the surfaces read
-WHITTED_ATTRS = ("diffuse", "specular", "exponent", "eta", "reflectivity", "transmittance", "fresnel")
+WHITTED_ATTRS = ("diffuse", "specular", "exponent", "eta", "reflectivity", "transmittance", "fresnel", "glossy")
 WRAP = {"repeat": "repeat", "mirror": "mirror", "clamp": "clamp", "black": "clamp", "useMetadata": "repeat",
         **materialx.WRAP}
 
@@ -379,10 +381,11 @@ class MaterialTranslator:
             bsdf["fresnel"] = True
 
         for name, value in whitted.items():
-            key = {"diffuse": "diffuse_reflectance", "specular": "specular_reflectance"}.get(name, name)
+            key = {"diffuse": "diffuse_reflectance", "specular": "specular_reflectance",
+                   "glossy": "glossy_reflection"}.get(name, name)
             if name in ("exponent", "eta"):
                 bsdf[key] = float(value)
-            elif name == "fresnel":
+            elif name in ("fresnel", "glossy"):
                 bsdf[key] = bool(value)
             else:
                 bsdf[key] = rgb(value)
