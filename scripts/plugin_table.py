@@ -83,6 +83,9 @@ NOISY_REFERENCE = {
     "roughplastic": "the wrapped path lights roughplastic's glossy lobe by emitter samples alone (its diffuse lobe "
                     "keeps BSDF sampling from carrying direct light), heavy-tailed under the sky at the sphere's "
                     "grazing top: min p rises from 1e-24 at 4096 spp to 4e-13 at 16384 spp, as noise does",
+    "principled": "as roughplastic: the wrapped path lights principled's glossy lobes by emitter samples alone (its "
+                  "diffuse lobe keeps BSDF sampling from carrying direct light), heavy-tailed: min p 1.3e-07 at "
+                  "4096 spp (2 pixel-channels), exact at 16384 spp",
 }
 
 LAMP = '<emitter type="point"><point name="position" x="1.5" y="4" z="-2"/><rgb name="intensity" value="20"/></emitter>'

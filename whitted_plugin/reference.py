@@ -48,6 +48,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .integrators import principled
 from .integrators.glossy import GLOSSY, resolve_depth, spawns_glossy
 from .registry import register as register_plugins
 
@@ -86,6 +87,10 @@ def _define() -> type:
             self.delta = mi.has_flag(self.m_flags, mi.BSDFFlags.Delta) or self.glossy
             # Every smooth lobe glossy (no diffuse one): path's own MIS splits the light exactly (see the module).
             self.mis = self.glossy and not any(int(f) & int(mi.BSDFFlags.Diffuse) for f in self.m_components)
+            # principled ignores the context: every lobe's sample, weighted by its glossy part (as whitted's
+            # rays); without a diffuse part its pdf is the glossy rays' own and path's MIS splits the light exactly.
+            self.principled = self.glossy and principled.is_principled(self.nested)
+            self.mis = self.mis or (self.principled and principled.diffuse_free(self.nested))
 
         def sample(self, ctx, si, sample1, sample2, active=True):
             if not self.delta:
@@ -95,6 +100,10 @@ def _define() -> type:
             ok = active & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
             if self.glossy:  # pdf 0 unless self.mis: the emission it finds is the emitter samples' (see the module)
                 glossy = active & ~ok & ((mi.UInt32(bs.sampled_type) & GLOSSY) != 0) & (bs.pdf > 0)
+                if self.principled:
+                    glossy = active & (bs.pdf > 0)
+                    f = w * bs.pdf - principled.diffuse_part(self.nested, si, bs.wo, glossy)
+                    w = dr.maximum(f, 0.0) / dr.maximum(bs.pdf, 1e-30)
                 if not self.mis:
                     bs.pdf = dr.select(glossy, 0.0, bs.pdf)
                 ok |= glossy

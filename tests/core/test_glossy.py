@@ -106,12 +106,20 @@ def test_the_bsdfs_that_spawn_glossy_rays_sample_and_evaluate_their_glossy_lobes
     assert _glossy_only(b)
 
 
-def test_principled_ignores_the_lobe_types_so_it_spawns_no_glossy_rays():
+def test_principled_ignores_the_lobe_types_so_it_spawns_glossy_rays_only_at_the_top_of_a_bsdf():
+    """A glossy-only context still samples and evaluates principled's diffuse lobe: at the top of a
+    shape's BSDF its glossy part is the whole less its diffuse part (integrators/principled.py);
+    inside a composite, which would hand it the restricted context, it spawns none, and the note says so."""
+    from whitted_plugin.integrators.glossy import Glossy, notes
+
     b = mi.load_dict({"type": "principled", "roughness": 0.3, "spec_trans": 0.5})
     assert not _glossy_only(b)
-    assert not spawns_glossy(b)
-    assert not spawns_glossy(mi.load_dict({"type": "blendbsdf", "weight": 0.5, "bsdf_0": {"type": "diffuse"},
-                                            "bsdf_1": {"type": "principled"}}))
+    assert spawns_glossy(b)
+    blend = mi.load_dict({"type": "blendbsdf", "id": "coated", "weight": 0.5, "bsdf_0": {"type": "diffuse"},
+                          "bsdf_1": {"type": "principled"}})
+    assert not spawns_glossy(blend)
+    note = notes([blend], Glossy(2, 4, 3, False))[0]
+    assert note.startswith("BlendBSDF around Principled (coated): glossy lobes are lit by shadow rays only")
 
 
 def _phong(glossy_reflection: bool = True, **kw) -> mi.BSDF:
@@ -180,3 +188,56 @@ def test_phong_glossy_rays_match_path_on_diffuse_glass_and_metal_phong():
         assert abs(rel_mean) < 5e-3, f"mean differs by {rel_mean:.3%}"
         assert n > 0.5 * mp.size
         assert passed, f"per-pixel Z-test failed: Sidak-corrected p = {p:.3g} over {n} pixel-channels"
+
+
+PRINCIPLED = {
+    "p_plastic": {"type": "principled", "base_color": {"type": "rgb", "value": [0.2, 0.3, 0.6]}, "roughness": 0.3,
+                  "sheen": 0.3},
+    "p_glass": {"type": "principled", "base_color": {"type": "rgb", "value": [0.9, 0.9, 0.9]}, "roughness": 0.25,
+                "spec_trans": 1.0, "eta": 1.5},
+    "p_metal": {"type": "principled", "base_color": {"type": "rgb", "value": [0.9, 0.7, 0.4]}, "roughness": 0.3,
+                "metallic": 1.0, "clearcoat": 0.5},
+}
+
+
+@pytest.mark.parametrize("params", [{}, {"roughness": 0.3, "sheen": 0.5, "sheen_tint": 0.3, "flatness": 0.4},
+                                    {"roughness": 0.8, "metallic": 0.4, "sheen": 0.2, "sheen_tint": 0.5}])
+def test_principled_diffuse_part_equals_mitsubas_principled_without_its_specular_lobes(params):
+    """Mitsuba's own principled with specular 0 (eta 1: no Fresnel reflection, hence no metallic lobe
+    either) and no clearcoat is its diffuse part. (Not with spec_trans: Mitsuba then raises specular
+    to 1e-3; the glossy-rays test below covers a transmitting principled.)"""
+    from whitted_plugin.integrators.principled import diffuse_part
+
+    base = {"type": "principled", "base_color": {"type": "rgb", "value": [0.8, 0.3, 0.2]}, **params}
+    n = 4096
+    rng, si = mi.PCG32(n), _frame(n)
+    wo = mi.warp.square_to_uniform_sphere(mi.Point2f(rng.next_float32(), rng.next_float32()))
+    bare = mi.load_dict(dict(base, specular=0.0))
+    want = np.array(bare.eval(mi.BSDFContext(), si, wo))
+    got = np.array(diffuse_part(mi.load_dict(dict(base, clearcoat=0.7)), si, wo, mi.Bool(True)))
+    assert want.max() > 0.05 and np.allclose(got, want, rtol=1e-5, atol=1e-7)
+
+
+def test_principled_glossy_rays_match_path_on_plastic_glass_and_metal():
+    """Principled surfaces (diffuse + specular + sheen; rough glass; metal with clearcoat) against
+    path with the glossy wrapper, which samples the whole principled and weights each direction by
+    its glossy part (as whitted's glossy rays do). For the diffuse-free glass and metal the wrapper
+    keeps the pdf (path's MIS: the rough glass seen through is otherwise heavy-tailed); max_depth 5
+    and one glossy ray per hit, as for the Phong test. Without glossy rays whitted is 26 % darker."""
+    D, spp_w, spp_p = 5, 256, 8192
+    whitted = {"type": "whitted", "max_depth": D, "glossy_depth": D, "glossy_samples": 1}
+    path = {"type": "path", "max_depth": D + 1, "rr_depth": 100}
+    scene = reference.glossy_scene(30, 12, PRINCIPLED)
+    mp, vp = moments(mi.load_dict(reference.whittedize(reference.with_integrator(scene, path), glossy=True)),
+                     path, spp_p, seed=1)
+    mw, vw = moments(mi.load_dict(reference.with_integrator(scene, whitted)), whitted, spp_w, seed=3)
+    rel_mean = (mw.mean() - mp.mean()) / mp.mean()
+    rel_se = np.sqrt((vw / spp_w + vp / spp_p).sum()) / mw.size / mp.mean()
+    assert abs(rel_mean) < 4 * rel_se, f"mean differs by {rel_mean:.3%} (standard error {rel_se:.3%})"
+    var = vp + vw * (spp_p / spp_w) + spp_p * (1e-5 * mp) ** 2
+    passed, p, n, _ = sidak_z_test(mp, var, mw, spp_p, min_hits=30.0)
+    assert n > 0.5 * mp.size
+    assert passed, f"per-pixel Z-test failed: Sidak-corrected p = {p:.3g} over {n} pixel-channels"
+    off = dict(whitted, glossy_depth=0)
+    m0, _ = moments(mi.load_dict(reference.with_integrator(scene, off)), off, 16, seed=3)
+    assert m0.mean() < 0.9 * mp.mean()

@@ -23,9 +23,10 @@ Only BSDFs whose every glossy node restricts its sampling and evaluation to the 
 context spawn glossy rays (:data:`HONOURS_TYPES`, and ``whitted_bsdf`` with ``glossy_reflection``:
 its sampling, evaluation and pdf follow the context too, see tests/core/test_glossy.py). Mitsuba
 3.9's ``principled`` ignores the context (measured: a ``Glossy``-only context still samples and
-evaluates its diffuse lobe), a ``mask`` forces its opacity to 0 without its null lobe, and by
-default the seed's Phong highlight of ``whitted_bsdf`` is a highlight of the lights (Whitted's
-model), not a reflection: those stay lit by shadow rays only.
+evaluates its diffuse lobe): at the top of a shape's BSDF its glossy part is the whole less its
+diffuse part (:mod:`.principled`), inside a composite it spawns none. A ``mask`` forces its opacity
+to 0 without its null lobe, and by default the seed's Phong highlight of ``whitted_bsdf`` is a
+highlight of the lights (Whitted's model), not a reflection: those stay lit by shadow rays only.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import mitsuba as mi
 import numpy as np
 
 from ..sampling.random import DECORRELATED_ROUNDS, hash_2d
+from . import principled
 from .lobes import children
 
 GLOSSY = int(mi.BSDFFlags.Glossy)
@@ -71,13 +73,15 @@ def spawns_glossy(bsdf: mi.BSDF) -> bool:
     ``glossy_reflection``)."""
     if not has_glossy(bsdf):
         return False
+    # principled: its glossy part as the whole less its diffuse part (.principled), at the top only
+    return principled.is_principled(bsdf) or _samples_alone(bsdf)
 
-    def ok(node) -> bool:
-        if not has_glossy(node):
-            return True
-        return _honours(node) and all(ok(c) for c in _nested(node))
 
-    return ok(bsdf)
+def _samples_alone(node: mi.BSDF) -> bool:
+    """Whether every node of ``node``'s tree that has glossy lobes follows the context's lobe types."""
+    if not has_glossy(node):
+        return True
+    return _honours(node) and all(_samples_alone(c) for c in _nested(node))
 
 
 def resolve_depth(glossy_depth: int, shading: str) -> int:
@@ -97,7 +101,7 @@ class Glossy:
         self.max_depth = max_depth
         self.classic = classic
         self.min_weight = min_weight
-        self._table = None  # (BSDF identities, the BSDFs, registry id -> spawns): see _allowed
+        self._table = None  # (BSDF identities, the BSDFs, registry id -> spawns, principled): see _allowed
 
     @property
     def fanout(self) -> int:
@@ -120,8 +124,17 @@ class Glossy:
             ids = np.array([dr.reinterpret_array(mi.UInt32, mi.BSDFPtr(b)).numpy()[0] for b in bsdfs], np.uint32)
             table = np.zeros(int(ids.max(initial=0)) + 1, bool)
             table[ids] = [spawns_glossy(b) for b in bsdfs]
-            self._table = (key, list(bsdfs), mi.Bool(table))
+            tops = [(int(i), b) for i, b in zip(ids, bsdfs, strict=True) if principled.is_principled(b)]
+            self._table = (key, list(bsdfs), mi.Bool(table), tops)
         return self._table[2]
+
+    def glossy_value(self, bsdf, f, si, wo, active):
+        """The glossy part of the BSDF value ``f`` at ``wo``: ``f`` itself (the value under a glossy-only
+        context), less the diffuse part where the lane's BSDF is a ``principled`` (:mod:`.principled`)."""
+        tops = self._table[3] if self._table is not None else []
+        if not tops:
+            return f
+        return principled.glossy_value(tops, dr.reinterpret_array(mi.UInt32, bsdf), f, si, wo, active)
 
     def spawning(self, bsdfs: list, bsdf: mi.BSDFPtr, hit: mi.Bool, beta: mi.Color3f) -> mi.Bool:
         """The hits (of a depth where :meth:`at` holds) that spawn glossy rays; ``bsdfs``: the scene's."""
@@ -136,6 +149,8 @@ class Glossy:
         Each child gets a slot of its own (a hash of its parent's and its stratum), so the random
         numbers of sibling subtrees are independent."""
         ctx = mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY)
+        tops = self._table[3] if self._table is not None else []
+        rid = dr.reinterpret_array(mi.UInt32, bsdf)
         d = dr.opaque(mi.UInt32, depth)
         inv = 1.0 / self.side
         out = []
@@ -146,7 +161,15 @@ class Glossy:
             s1 = hash_2d(slot, seed, d, LOBE_KEY | j, DECORRELATED_ROUNDS).x
             s2 = mi.Point2f((j % self.side + u.x) * inv, (j // self.side + u.y) * inv)
             bs, w = bsdf.sample(ctx, si, s1, s2, active)
-            live = active & (bs.pdf > 0) & ((mi.UInt32(bs.sampled_type) & GLOSSY) != 0)
+            glossy = (mi.UInt32(bs.sampled_type) & GLOSSY) != 0
+            if tops:  # principled: every lobe's sample, weighted (f - f_d) cos / p (see .principled)
+                f = principled.glossy_value(tops, rid, w * bs.pdf, si, bs.wo, active & (bs.pdf > 0))
+                mine = mi.Bool(False)
+                for i, _ in tops:
+                    mine |= rid == i
+                w = dr.select(mine, f / dr.maximum(bs.pdf, 1e-30), w)
+                glossy |= mine
+            live = active & (bs.pdf > 0) & glossy
             b = beta * w * (1.0 / self.count)
             live &= dr.max(b) > 0  # not min_weight: the shadow rays count on this child (MIS)
             # d opaque: one kernel at every depth; 8 rounds: sibling slots independent.
@@ -181,7 +204,8 @@ class Glossy:
 
 # Why a BSDF with glossy lobes spawns no glossy rays, by plugin class (others: not known to follow the context).
 _WHY_NOT = {
-    "Principled": "Mitsuba's principled samples and evaluates every lobe whatever the context's lobe types",
+    "Principled": "inside another BSDF, Mitsuba's principled samples and evaluates every lobe whatever the "
+                  "context's lobe types (at the top of a shape's BSDF it sends glossy rays)",
     "PrincipledThin": "Mitsuba's principledthin samples and evaluates every lobe whatever the context's lobe types",
     "WhittedBSDF": "the seed's Phong term is a highlight of the lights, Whitted's model; glossy_reflection "
                    "true makes it a glossy lobe",
@@ -194,7 +218,7 @@ def _culprit(bsdf: mi.BSDF) -> mi.BSDF:
     if not _honours(bsdf):
         return bsdf
     for child in _nested(bsdf):
-        if has_glossy(child) and not spawns_glossy(child):
+        if not _samples_alone(child):
             return _culprit(child)
     return bsdf
 
@@ -206,7 +230,7 @@ def _plugin_name(bsdf: mi.BSDF) -> str:
 
 def notes(bsdfs: list, glossy: Glossy | None) -> list[str]:
     """What the rough lobes of ``bsdfs`` miss of their light, one line per outcome naming the plugins
-    (nothing for those that send glossy rays at every hit)."""
+    (and, for those that send none, the BSDFs' ids; nothing for those that send glossy rays at every hit)."""
     spawning, not_spawning = set(), {}
     for bsdf in bsdfs:
         if not has_glossy(bsdf):
@@ -218,8 +242,11 @@ def notes(bsdfs: list, glossy: Glossy | None) -> list[str]:
         inner = _plugin_name(_culprit(bsdf))
         if inner != name:
             name = f"{name} around {inner}"
-        not_spawning[name] = "glossy_depth 0" if glossy is None else _WHY_NOT.get(
-            inner, "its glossy lobes are not known to be sampled alone")
+        why = "glossy_depth 0" if glossy is None else _WHY_NOT.get(inner, "its glossy lobes are not known to be "
+                                                                            "sampled alone")
+        ids = not_spawning.setdefault(name, (why, []))[1]
+        if bsdf.id() not in ("", "bsdf"):  # an inline BSDF's id is 'bsdf'
+            ids.append(bsdf.id())
     out = []
     if spawning and glossy.depth < glossy.max_depth:  # glossy rays at every hit approximate nothing
         scope = "every hit" if glossy.depth >= glossy.max_depth else f"the first {glossy.depth} hits of a chain"
@@ -227,6 +254,7 @@ def notes(bsdfs: list, glossy: Glossy | None) -> list[str]:
         rays = f"{glossy.count} glossy ray{'s' if glossy.count != 1 else ''}"
         out.append(f"{', '.join(sorted(spawning))}: rough lobes send {rays} at {scope}, "
                    f"combined with the shadow rays by MIS{deeper}")
-    for name, why in sorted(not_spawning.items()):
-        out.append(f"{name}: glossy lobes are lit by shadow rays only and gather no indirect light ({why})")
+    for name, (why, ids) in sorted(not_spawning.items()):
+        which = f" ({', '.join(sorted(set(ids)))})" if ids else ""
+        out.append(f"{name}{which}: glossy lobes are lit by shadow rays only and gather no indirect light ({why})")
     return out

@@ -115,6 +115,7 @@ class Lighting:
             f = bsdf.eval(ctx, si, wo, active)
             if mis is not None:  # the glossy part, MIS-weighted against the glossy rays
                 f_g, p_g = bsdf.eval_pdf(ctx_glossy, si, wo, active & mis)
+                f_g = glossy.glossy_value(bsdf, f_g, si, wo, active & mis)  # principled: less its diffuse part
                 w_l = glossy.light_weight(ds.pdf, p_g, mi.Float(side * side), ds.delta)
                 f = dr.select(active & mis, dr.maximum(f - (1.0 - w_l) * f_g, 0.0), f)
             if self.classic:
