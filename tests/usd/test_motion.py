@@ -211,3 +211,47 @@ def test_a_spinning_usd_mesh_sweeps_its_area_and_the_scene_is_put_back(write_usd
     assert moving.sum() == pytest.approx(fixed.sum(), rel=0.02)
     assert (moving > 0.02).sum() > 1.3 * (fixed > 0.02).sum()  # spread over more pixels
     assert np.array_equal(np.array(mi.traverse(scene)["spin_bar.vertex_positions"]), frame_positions)
+
+
+def test_a_moving_camera_blurs_as_the_mean_of_the_stage_read_at_the_stratum_times(write_usda):
+    """A camera panning past a still lit sphere: each stratum's camera rays leave from the camera at
+    that stratum's time, so the image is the mean of the still stage read there (shutter closed,
+    no motion code involved), within noise; info lists the camera among the moving prims."""
+    K = 4
+    body = '''
+def Camera "cam"
+{
+    float focalLength = 35
+    float horizontalAperture = 36
+    float verticalAperture = 9
+    double shutter:open = 0
+    double shutter:close = 1
+    double3 xformOp:translate.timeSamples = { 1: (-2, 0, 10), 3: (2, 0, 10) }
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}
+def DistantLight "sun"
+{
+    float inputs:intensity = 3
+}
+def Sphere "ball"
+{
+    double radius = 1
+}
+'''
+    moving = write_usda("pan.usda", body, header=ANIMATED)
+    spec = usd.read(moving, frame=1)
+    assert [t.key for t in spec.motion.tracks] == ["sensor.to_world"] and spec.motion.prims == ["/cam"]
+    assert not [w for w in spec.report.warnings if w.kind == "motion"]
+    assert "moving prims (1):\n  /cam (to_world)" in info_text(spec)
+    integrator = {"type": "whitted", "aa": "jitter", "aa_grid": 4, "time_samples": K}
+    scene = usd.load_scene(moving, frame=1, resolution=(40, 10), integrator=integrator)
+    ours = np.array(mi.render(scene, spp=4, seed=0))[..., :3]
+    again = np.array(mi.render(scene, spp=4, seed=1))[..., :3]
+    still = write_usda("pan_still.usda", body.replace("double shutter:close = 1", "double shutter:close = 0"),
+                       header=ANIMATED)
+    statics = [np.array(mi.render(usd.load_scene(still, frame=1 + u, resolution=(40, 10), integrator=integrator),
+                                  spp=4))[..., :3] for u in stratum_times(K)]
+    ref = np.mean(statics, axis=0)
+    noise = np.abs(ours - again).mean() / np.sqrt(2)
+    assert np.abs(ours - ref).mean() < 1.3 * noise
+    assert np.abs(ours - statics[0]).mean() > 5 * noise

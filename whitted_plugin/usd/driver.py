@@ -340,8 +340,10 @@ def read(path, *, frame=None, camera=None, resolution=None) -> StageSpec:
                                  {"type": "constant", "radiance": rgb((1.0, 1.0, 1.0))}))
         emissive = " (emissive materials do not count)" if report.lights else ""
         report.note(f"the stage has no UsdLux light{emissive}: a white dome of radiance 1 lights it")
+    follows = cam_prim is not None and sensor.projection != "equirectangular"  # a Python sensor: no to_world param
     motion = read_motion(ctx, sensor.shutter, r.items, cam_prim,
-                         lambda p: m.uv_set if (m := r.material_for(p)) is not None else "st")
+                         lambda p: m.uv_set if (m := r.material_for(p)) is not None else "st",
+                         (lambda c: np.asarray(cam.camera_spec(c, cam_prim, resolution).to_world)) if follows else None)
     report.flush()
     return StageSpec(
         file=str(path), up_axis=ctx.up_axis, meters_per_unit=ctx.meters_per_unit,

@@ -12,8 +12,10 @@ count must not change); an analytic sphere gets its centre and radius. The resul
 ``NAME.vertex_positions``, ``NAME.vertex_normals``) at shutter fractions ``u`` in [0, 1], which
 :func:`whitted_plugin.integrators.motion.attach` gives the integrator.
 
-Not blurred (a warning each): a moving camera, moving lights, and motion inside instances and
-point instancers.
+A moving camera (its transform or an ancestor's time-sampled) gets the track ``sensor.to_world``:
+its Mitsuba frame at the same knots (16 steps), so each time stratum's camera rays leave from the
+camera at that stratum's time. Not blurred (a warning each): the panoramic camera's motion, moving
+lights, and motion inside instances and point instancers.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from .specs import InstanceSpec, MeshSpec, PointInstancerSpec, SphereSpec
 from .stage import Context
 
 TRANSFORM_STEPS = 16
+SENSOR_KEY = "sensor.to_world"  # the builder's sensor is the scene dictionary's "sensor"
 
 
 @dataclass
@@ -61,18 +64,24 @@ class MotionSpec:
 
 
 def read_motion(ctx: Context, shutter: tuple[float, float], items: list, camera: Usd.Prim | None,
-                uv_set: Callable[[Usd.Prim], str]) -> MotionSpec | None:
-    """The motion of the stage's top-level gprims over ``shutter`` (None when nothing moves or the
-    shutter does not open). ``uv_set(prim)`` names the st primvar the prim's material reads (a
-    deforming mesh is triangulated again exactly as the reader did)."""
+                uv_set: Callable[[Usd.Prim], str],
+                camera_at: Callable[[Context], np.ndarray] | None = None) -> MotionSpec | None:
+    """The motion of the stage's top-level gprims and of the camera over ``shutter`` (None when
+    nothing moves or the shutter does not open). ``uv_set(prim)`` names the st primvar the prim's
+    material reads (a deforming mesh is triangulated again exactly as the reader did);
+    ``camera_at(ctx)`` is the camera's Mitsuba ``to_world`` at a context's time (None: its motion
+    cannot be followed)."""
     if not shutter[1] > shutter[0] or ctx.time.IsDefault():
         return None
     frame = float(ctx.time.GetValue())
     t0, t1 = frame + shutter[0], frame + shutter[1]
     stage = ctx.stage
-    if camera is not None and _transform_varies(camera):
-        ctx.warn("motion", camera, "camera motion is not blurred: the camera stays where it is at the frame")
     tracks: list[MotionTrack] = []
+    if camera is not None and _transform_varies(camera):
+        if camera_at is None:
+            ctx.warn("motion", camera, "camera motion is not blurred: the camera stays where it is at the frame")
+        else:
+            tracks += _camera_tracks(ctx, camera, t0, t1, camera_at)
     for item in items:
         prim = stage.GetPrimAtPath(item.prim) if getattr(item, "prim", None) else None
         if not prim:
@@ -158,6 +167,18 @@ def _shape_tracks(ctx: Context, item, prim: Usd.Prim, t0: float, t1: float, uv_s
     if normals is not None:
         tracks.append(MotionTrack(f"{item.name}.vertex_normals", path, u, normals))
     return _changing(tracks)
+
+
+def _camera_tracks(ctx: Context, camera: Usd.Prim, t0: float, t1: float, camera_at) -> list[MotionTrack]:
+    """The sensor's ``to_world`` at the knots of the camera's transform over [t0, t1]."""
+    knots = _knots(_xform_attrs(camera), t0, t1, TRANSFORM_STEPS)
+    values = [np.asarray(camera_at(_at(ctx, t)), dtype=np.float64) for t in knots]
+    return _changing([MotionTrack(SENSOR_KEY, str(camera.GetPath()), (knots - t0) / (t1 - t0), np.array(values))])
+
+
+def _at(ctx: Context, t: float) -> Context:
+    """``ctx`` at time code ``t``, its warnings kept apart (the frame's reading reports them once)."""
+    return Context(ctx.path, ctx.stage, Usd.TimeCode(float(t)), ctx.meters_per_unit, ctx.up_axis, Report(str(ctx.path)))
 
 
 def _mesh_part(ctx: Context, prim: Usd.Prim, item: MeshSpec, uv_set) -> geo.TriMesh | None:
