@@ -255,3 +255,61 @@ def Sphere "ball"
     noise = np.abs(ours - again).mean() / np.sqrt(2)
     assert np.abs(ours - ref).mean() < 1.3 * noise
     assert np.abs(ours - statics[0]).mean() > 5 * noise
+
+
+def test_moving_lights_blur_as_the_mean_of_the_stage_read_at_the_stratum_times(write_usda):
+    """A point light, a sphere light and a distant light moving in the shutter over a still sphere
+    and floor: each is read again at the knots (position, centre, direction), and the image is the
+    mean of the still stage read at the stratum times, within noise."""
+    K = 4
+    body = camera(focal=35, open=0, close=1) + '''
+def SphereLight "bulb"
+{
+    float inputs:intensity = 40
+    bool treatAsPoint = 1
+    double3 xformOp:translate.timeSamples = { 1: (-3, 2, 3), 3: (3, 2, 3) }
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}
+def SphereLight "orb"
+{
+    float inputs:intensity = 200
+    float inputs:radius = 0.2
+    double3 xformOp:translate.timeSamples = { 1: (0, 3, 5), 3: (0, -3, 5) }
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}
+def DistantLight "sun"
+{
+    float inputs:intensity = 1
+    float xformOp:rotateY.timeSamples = { 1: -40, 3: 40 }
+    uniform token[] xformOpOrder = ["xformOp:rotateY"]
+}
+def Sphere "ball"
+{
+    double radius = 1
+}
+def Cube "wall"
+{
+    double size = 1
+    double3 xformOp:translate = (0, 0, -3)
+    double3 xformOp:scale = (20, 20, 1)
+    uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:scale"]
+}
+'''
+    moving = write_usda("lights.usda", body, header=ANIMATED)
+    spec = usd.read(moving, frame=1)
+    assert {t.key for t in spec.motion.tracks} == {"bulb.position", "orb.to_world", "sun.to_world"}
+    assert not [w for w in spec.report.warnings if w.kind == "motion"]
+    integrator = {"type": "whitted", "aa": "jitter", "aa_grid": 4, "time_samples": K}
+    scene = usd.load_scene(moving, frame=1, resolution=(40, 10), integrator=integrator)
+    ours = np.array(mi.render(scene, spp=4, seed=0))[..., :3]
+    again = np.array(mi.render(scene, spp=4, seed=1))[..., :3]
+    still = write_usda("lights_still.usda", body.replace("double shutter:close = 1", "double shutter:close = 0"),
+                       header=ANIMATED)
+    statics = [np.array(mi.render(usd.load_scene(still, frame=1 + u, resolution=(40, 10), integrator=integrator),
+                                  spp=4))[..., :3] for u in stratum_times(K)]
+    ref = np.mean(statics, axis=0)
+    noise = np.abs(ours - again).mean() / np.sqrt(2)
+    print(f"|moving - mean of statics| {np.abs(ours - ref).mean():.5f}, noise {noise:.5f}, "
+          f"|moving - first static| {np.abs(ours - statics[0]).mean():.5f}")
+    assert np.abs(ours - ref).mean() < 1.3 * noise
+    assert np.abs(ours - statics[0]).mean() > 5 * noise

@@ -14,8 +14,11 @@ count must not change); an analytic sphere gets its centre and radius. The resul
 
 A moving camera (its transform or an ancestor's time-sampled) gets the track ``sensor.to_world``:
 its Mitsuba frame at the same knots (16 steps), so each time stratum's camera rays leave from the
-camera at that stratum's time. Not blurred (a warning each): the panoramic camera's motion, moving
-lights, and motion inside instances and point instancers.
+camera at that stratum's time. A moving light is read again at the same knots too: an emissive
+shape's ``to_world`` (a sphere light's centre and radius), a spot's or a dome's ``to_world``, a
+point light's ``position``, a distant light's frame (``to_world`` whose +Z is its direction). Not
+blurred (a warning each): the panoramic camera's motion, and motion inside instances and point
+instancers.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from pxr import Gf, Usd, UsdGeom, UsdLux
 
 from . import geometry as geo
 from .diagnostics import Report
-from .specs import InstanceSpec, MeshSpec, PointInstancerSpec, SphereSpec
+from .lights import translate_light
+from .specs import InstanceSpec, LightSpec, MeshSpec, PointInstancerSpec, SphereSpec
 from .stage import Context
 
 TRANSFORM_STEPS = 16
@@ -91,8 +95,8 @@ def read_motion(ctx: Context, shutter: tuple[float, float], items: list, camera:
                 ctx.warn("motion", prim, "motion of instances and point instancers is not blurred")
             continue
         if prim.IsA(UsdLux.BoundableLightBase) or prim.IsA(UsdLux.NonboundableLightBase):
-            if _transform_varies(prim):
-                ctx.warn("motion", prim, "light motion is not blurred")
+            if isinstance(item, LightSpec) and _transform_varies(prim):
+                tracks += _light_tracks(ctx, item, prim, t0, t1)
             continue
         if isinstance(item, (MeshSpec, SphereSpec)):
             tracks += _shape_tracks(ctx, item, prim, t0, t1, uv_set)
@@ -174,6 +178,42 @@ def _camera_tracks(ctx: Context, camera: Usd.Prim, t0: float, t1: float, camera_
     knots = _knots(_xform_attrs(camera), t0, t1, TRANSFORM_STEPS)
     values = [np.asarray(camera_at(_at(ctx, t)), dtype=np.float64) for t in knots]
     return _changing([MotionTrack(SENSOR_KEY, str(camera.GetPath()), (knots - t0) / (t1 - t0), np.array(values))])
+
+
+def _light_tracks(ctx: Context, item: LightSpec, prim: Usd.Prim, t0: float, t1: float) -> list[MotionTrack]:
+    """The moving parameter of a light: its dictionary read again at the transform's knots."""
+    knots = _knots(_xform_attrs(prim), t0, t1, TRANSFORM_STEPS)
+    values, name = [], None
+    for t in knots:
+        same = [d for _, d in translate_light(_at(ctx, t), prim) if d.get("type") == item.params.get("type")]
+        name, value = _light_value(same[0]) if len(same) == 1 else (None, None)
+        if value is None:
+            ctx.warn("motion", prim, "light motion is not blurred (its kind of light has no moving parameter here)")
+            return []
+        values.append(value)
+    return _changing([MotionTrack(f"{item.name}.{name}", str(prim.GetPath()), (knots - t0) / (t1 - t0),
+                                  np.array(values))])
+
+
+def _light_value(d: dict) -> tuple[str | None, np.ndarray | None]:
+    """The scene parameter that places a light built as ``d``, and its value."""
+    if d["type"] == "sphere":
+        m = np.diag([float(d["radius"])] * 3 + [1.0])
+        m[:3, 3] = d["center"]
+        return "to_world", m
+    if "to_world" in d:
+        return "to_world", np.asarray(d["to_world"], dtype=np.float64)
+    if d["type"] == "point":
+        return "position", np.asarray(d["position"], dtype=np.float64)
+    if d["type"] == "directional":  # only the frame's +Z (the direction the light travels) matters
+        z = np.asarray(d["direction"], dtype=np.float64)
+        z = z / np.linalg.norm(z)
+        x = np.cross([0.0, 1.0, 0.0] if abs(z[1]) < 0.9 else [1.0, 0.0, 0.0], z)
+        x /= np.linalg.norm(x)
+        m = np.eye(4)
+        m[:3, 0], m[:3, 1], m[:3, 2] = x, np.cross(z, x), z
+        return "to_world", m
+    return None, None
 
 
 def _at(ctx: Context, t: float) -> Context:
