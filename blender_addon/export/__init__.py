@@ -94,12 +94,13 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
     camera.check_supported(camera_object or scene.camera)  # an unsupported camera fails before any work
     layer = Sdf.Layer.CreateNew(str(path))
     stage = Usd.Stage.Open(layer)
-    summary, instances = _write_scene(depsgraph, stage, resolution=resolution or render_size(scene.render),
+    summary, instances, lights = _write_scene(depsgraph, stage, resolution=resolution or render_size(scene.render),
                                       camera_object=camera_object or scene.camera, is_preview=is_preview,
                                       should_stop=should_stop)
     window = motion.shutter(scene.render) if frame_set is not None and not is_preview else None
     if window is not None:  # last: evaluating other times replaces the depsgraph's evaluated data
-        motion.write(stage, depsgraph, summary.camera, window, frame_set, summary.warnings)
+        camera_name = _name(camera_object or scene.camera) if (camera_object or scene.camera) else None
+        motion.write(stage, depsgraph, summary.camera, window, frame_set, summary.warnings, camera_name, lights)
     prim = stage.GetPrimAtPath("/Render/settings")
     for name, vtype, value in attributes:
         prim.CreateAttribute(name, vtype).Set(value)
@@ -111,9 +112,10 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
 
 
 def _write_scene(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_preview=False,
-                 should_stop=None) -> tuple[Summary, list[tuple]]:
+                 should_stop=None) -> tuple[Summary, list[tuple], dict[str, str]]:
     """Write the evaluated scene into ``stage`` (see :func:`write_stage`), all but the instances,
-    which it returns for :func:`_write_instances`. The summary's ``warnings`` are the export's
+    which it returns for :func:`_write_instances`, with the lights written as themselves ({object
+    name: Xform path}, for :mod:`.motion`). The summary's ``warnings`` are the export's
     notes, one per object or material and kind of approximation."""
     scene = depsgraph.scene
     mpu = float(scene.unit_settings.scale_length) or 1.0
@@ -152,7 +154,7 @@ def _write_scene(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_p
     summary.materials = materials.count
     summary.warnings = list(dict.fromkeys(summary.warnings + materials.notes))  # each note once
     _write_render_settings(stage, summary)
-    return summary, writer.instances
+    return summary, writer.instances, writer.lights
 
 
 def _write_instances(layer: Sdf.Layer, instances: list[tuple]) -> None:
@@ -185,6 +187,7 @@ class _ObjectWriter:
         self.uses: dict[tuple, int] = {}
         self.written: dict[tuple, Sdf.Path | None] = {}
         self.instances: list[tuple] = []  # (path, prototype, matrix, object name, flags): see _write_instances
+        self.lights: dict[str, str] = {}  # {object name: Xform path} of the lights drawn as themselves
         self.held_out = visibility.held_out_objects(getattr(depsgraph, "view_layer", None))
 
     def write(self, inst) -> None:
@@ -199,6 +202,8 @@ class _ObjectWriter:
         if obj.type == "LIGHT":
             if light.write(self.stage, base, obj, matrix, self.light_scale, summary.warnings):
                 summary.lights += 1
+                if not inst.is_instance:
+                    self.lights.setdefault(_name(obj), base)
             return
         flags = visibility.attributes(obj, _name(obj), self.held_out, summary.warnings)
         if obj.type in ("POINTCLOUD", "CURVES"):

@@ -3,8 +3,9 @@
 With Render > Motion Blur on, the camera gets ``shutter:open`` / ``shutter:close`` in frames
 relative to the frame (:func:`shutter`), and the scene is evaluated again at :data:`KNOTS` sub-frame
 times spread over the shutter (its ends included) and at the frame itself. A written object
-(an Xform carrying ``userProperties:blender:object_name``) whose world matrix differs at any of them
-gets time samples on its transform; one whose deformation Blender reports
+(an Xform carrying ``userProperties:blender:object_name``), light or the camera whose world matrix
+differs at any of them gets time samples on its transform (a light's and the camera's without
+scale, as they are written); one whose deformation Blender reports
 (``Object.is_deform_modified``, what Cycles asks) and whose vertices move gets time samples on its
 ``points`` while the vertex count stays that of the frame (else a note, and only its transform moves).
 The stage's ``startTimeCode`` and ``endTimeCode`` are the frame, which the reader reads without
@@ -13,7 +14,8 @@ The stage's ``startTimeCode`` and ``endTimeCode`` are the frame, which the reade
 Evaluating another time replaces the depsgraph's evaluated data, so :func:`write` runs after every
 other part of the export, and puts the frame back. Inside ``RenderEngine.render`` that is the
 engine's own ``frame_set`` (what Cycles calls for its motion steps); elsewhere ``Scene.frame_set``.
-Not blurred (as the reader): instances, point clouds, hair, lights and the camera.
+Not blurred (as the reader): instances, point clouds and hair; nor a light's size, colour or power
+(only where it is and where it points).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from collections.abc import Callable
 
 import numpy as np
 from pxr import Gf, Usd, UsdGeom, Vt
+
+from .camera import without_scale
 
 KNOTS = 5  # sub-frame times over the shutter, its ends included (the frame is added)
 OBJECT_NAME = "userProperties:blender:object_name"
@@ -38,10 +42,13 @@ def shutter(render) -> tuple[float, float] | None:
 
 
 def write(stage: Usd.Stage, depsgraph, camera_path: str | None, window: tuple[float, float],
-          frame_set: Callable[..., None], warnings: list[str]) -> list[str]:
+          frame_set: Callable[..., None], warnings: list[str], camera_name: str | None = None,
+          lights: dict[str, str] | None = None) -> list[str]:
     """Write the shutter ``window`` on the camera at ``camera_path`` and the moving objects' time
-    samples (``frame_set(frame, subframe=...)`` evaluates ``depsgraph`` at another time). Returns the
-    names of the objects that move."""
+    samples (``frame_set(frame, subframe=...)`` evaluates ``depsgraph`` at another time): the
+    written objects', the lights' (``lights``: {object name: its Xform's path}) and the camera's
+    (the object ``camera_name``, written at ``camera_path``). Returns the names of the objects that
+    move."""
     scene = depsgraph.scene
     frame, subframe = int(scene.frame_current), float(scene.frame_subframe)
     centre = frame + subframe
@@ -56,13 +63,17 @@ def write(stage: Usd.Stage, depsgraph, camera_path: str | None, window: tuple[fl
     stage.SetFramesPerSecond(fps)
 
     targets = _written_objects(stage)
+    rigid = {name: stage.GetPrimAtPath(path) for name, path in (lights or {}).items()}
+    if camera_path is not None and camera_name is not None:
+        rigid[camera_name] = stage.GetPrimAtPath(camera_path)
+    targets.update({name: (prim, None) for name, prim in rigid.items() if prim and name not in targets})
     times = sorted({centre, *(centre + np.linspace(window[0], window[1], KNOTS)).tolist()})
     states: dict[str, list] = {name: [] for name in targets}
     try:
         for t in times:
             whole = math.floor(t)
             frame_set(int(whole), subframe=float(t - whole))
-            _sample(depsgraph, scene, targets, states)
+            _sample(depsgraph, scene, targets, states, set(rigid))
     finally:
         frame_set(frame, subframe=subframe)
 
@@ -89,8 +100,9 @@ def _written_objects(stage: Usd.Stage) -> dict[str, tuple[Usd.Prim, Usd.Prim | N
     return out
 
 
-def _sample(depsgraph, scene, targets: dict, states: dict[str, list]) -> None:
-    """Append (world matrix, vertices or None) of each target object at the depsgraph's time."""
+def _sample(depsgraph, scene, targets: dict, states: dict[str, list], unscaled: set[str]) -> None:
+    """Append (world matrix, vertices or None) of each target object at the depsgraph's time; the
+    matrix without its scale for the objects in ``unscaled`` (lights and the camera, written so)."""
     for obj in depsgraph.objects:
         original = obj.original if obj.original is not None else obj
         name = original.name_full
@@ -99,7 +111,8 @@ def _sample(depsgraph, scene, targets: dict, states: dict[str, list]) -> None:
         points = None
         if targets[name][1] is not None and original.is_deform_modified(scene, "RENDER"):
             points = _vertices(obj, depsgraph)
-        states[name].append((np.array(obj.matrix_world, dtype=np.float64), points))
+        matrix = without_scale(obj.matrix_world) if name in unscaled else obj.matrix_world
+        states[name].append((np.array(matrix, dtype=np.float64), points))
 
 
 def _vertices(obj, depsgraph) -> np.ndarray | None:
