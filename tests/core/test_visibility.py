@@ -12,9 +12,10 @@ CENTRES = {"type": "stratified", "sample_count": 1, "jitter": False}  # one samp
 RED = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.8, 0.2, 0.2]}}
 
 
-def ball_scene(integrator: dict, *, floor: dict | None = None, ball: dict | None = RED, glass: bool = False):
+def ball_scene(integrator: dict, *, floor: dict | None = None, ball: dict | None = RED, glass: bool = False,
+               extra: dict | None = None):
     """A ball over a floor (diffuse unless given), lit by a point light; ``ball=None`` leaves it out;
-    ``glass`` puts a glass sphere between the camera and the ball."""
+    ``glass`` puts a glass sphere between the camera and the ball; ``extra``: more scene entries."""
     scene = {
         "type": "scene",
         "integrator": integrator,
@@ -33,7 +34,7 @@ def ball_scene(integrator: dict, *, floor: dict | None = None, ball: dict | None
     if glass:
         scene["glass"] = {"type": "sphere", "center": [0.2, 1.0, 2.5], "radius": 0.6,
                           "bsdf": {"type": "dielectric", "int_ior": 1.5}}
-    return mi.load_dict(scene)
+    return mi.load_dict({**scene, **(extra or {})})
 
 
 def render(scene: mi.Scene) -> np.ndarray:
@@ -118,3 +119,26 @@ def test_without_flags_the_ray_tree_has_no_kinds_and_the_image_is_unchanged(capl
     named = render(ball_scene({"type": "whitted", "hide_camera": "nothing_by_this_id"}, glass=True))
     np.testing.assert_array_equal(plain, named)
     assert "hide_camera 'nothing_by_this_id'" in caplog.text
+
+
+
+def test_a_holdout_behind_a_cut_out_keeps_the_cut_out_opacity_as_alpha_as_in_cycles():
+    # A mask of opacity 0.4 half over the held-out ball: Cycles' alpha there is 1 - (1 - 0.4) (the share
+    # of the sample the cut-out lets through to the hole adds to its transparency); the first hit alone
+    # gave 1. The hole adds no light, so the colour is the cut-out's over a black ball.
+    opacity = 0.4
+    veil = {"veil": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0.8, 0.8, 2.0]).scale(0.7),
+                     "bsdf": {"type": "mask", "opacity": opacity, "material": RED}}}
+    ours = render(ball_scene({"type": "whitted", "holdout": "ball"}, extra=veil))
+    black = render(ball_scene({"type": "whitted"}, ball={"type": "diffuse", "reflectance": 0.0}, extra=veil))
+    aov = {"type": "aov", "aovs": "d:depth"}
+    no_veil = render(ball_scene(aov))[..., 0]
+    only_veil = render(ball_scene(aov, ball=None, extra=veil))[..., 0]
+    floor_only = render(ball_scene(aov, ball=None))[..., 0]
+    ball = no_veil != floor_only  # the camera sees the ball there without the veil
+    veiled = only_veil != floor_only  # the veil is in front there
+    assert (ball & veiled).sum() > 20 and (ball & ~veiled).sum() > 20 and (veiled & ~ball).sum() > 20
+    np.testing.assert_allclose(ours[ball & veiled][:, 3], opacity, rtol=1e-6)
+    np.testing.assert_array_equal(ours[ball & ~veiled][:, 3], 0.0)
+    np.testing.assert_array_equal(ours[~ball & (floor_only > 0)][:, 3], 1.0)  # over the floor: opaque
+    np.testing.assert_allclose(ours[..., :3], black[..., :3], rtol=2e-5, atol=1e-6)

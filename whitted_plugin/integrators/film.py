@@ -82,7 +82,8 @@ class Film:
         """The block channels of each sample: colour (unless ``L`` is None), alpha, weight, AOVs."""
         weight = dr.full(mi.Float, 1.0, dr.width(result.valid))
         colour = [] if L is None else [L.x, L.y, L.z]
-        alpha = [dr.select(result.valid, 1.0, 0.0)] if self.alpha else []
+        coverage = dr.select(result.valid, 1.0, 0.0) if result.alpha is None else result.alpha
+        alpha = [coverage] if self.alpha else []
         return colour + alpha + [weight] + aov_values(self.aovs, result)
 
     def put_rows(self, y0: int, y1: int, values: list) -> None:

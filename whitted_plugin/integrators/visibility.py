@@ -8,7 +8,8 @@ Shadow rays are their own kind. A ray that meets a shape hidden from its kind co
 unchanged, to the next surface it may see; a shadow ray ignores shadow-hidden occluders.
 
 A holdout shape is a hole where the camera sees it: rays of the camera kind that hit it add
-nothing, spawn nothing and, at the eye ray's hit, make the sample's alpha 0. Cycles holds out only
+nothing, spawn nothing and take their share of the sample's alpha away: all of it at the eye ray's
+hit, the throughput left after a cut-out's pass-through (:meth:`Visibility.clear`). Cycles holds out only
 while the path still has a transparent background (camera rays and their transparent bounces), so
 a holdout seen in a mirror or through glass renders with its material there too, and it casts
 shadows.
@@ -75,6 +76,15 @@ class Visibility:
         if not self.holdout:
             return mi.Bool(False)
         return active & (kind == CAMERA) & ((self._bits(si.shape, si.instance, active) & HOLDOUT_BIT) != 0)
+
+    def clear(self, kind, beta: mi.Color3f, hit, held, env_seen: bool) -> mi.Float:
+        """Each ray's share of its sample that sees a hole: the mean of its throughput where a ray of
+        the camera kind (an eye ray, or one continued through cut-outs) hits a holdout or escapes to
+        a background that does not count as seen (``env_seen`` false), else 0. Summed over the tree,
+        one minus it is the sample's alpha, Cycles' (a cut-out of opacity ``a`` over a holdout gives
+        ``a``, where the first hit alone would give 1)."""
+        through = held if env_seen else held | ~hit
+        return dr.select((kind == CAMERA) & through, (beta.x + beta.y + beta.z) / 3.0, 0.0)
 
     def intersect(self, scene: mi.Scene, ray: mi.Ray3f, kind, coherent: bool):
         """The first surface along ``ray`` that rays of ``kind`` see; returns (interaction, rays cast

@@ -41,6 +41,7 @@ class TraceResult:
     uv: mi.Vector3f | None = None  # the first hit's surface (u, v, 1); 0 on a miss (Cycles' UV pass)
     emission: mi.Color3f | None = None  # emitted radiance of the first hit (the environment excluded)
     shape_index: mi.Float | None = None  # 1 + the hit shape's (or instance's) place in scene.shapes(), 0 on a miss
+    alpha: mi.Float | None = None  # coverage where holdouts can show through cut-outs (else ``valid``)
 
 
 class _Queue:
@@ -79,6 +80,7 @@ class _Level:
     contrib: mi.Color3f
     cast: mi.UInt32
     links: list  # (index of the child in the next level, mask of rays that have that child)
+    clear: mi.Float | None = None  # each ray's own share of the sample that sees a hole (holdout scenes)
 
 
 def _next_level(parts, Queue):
@@ -146,6 +148,8 @@ class Wavefront:
                 si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
             hit = si.is_valid()
             held = vis.held_out(si, queue.kind, hit) if vis is not None and vis.holdout else None
+            env = scene.environment() is not None and not self.hide_emitters  # Mitsuba's alpha: the world is seen
+            clear = None if held is None else vis.clear(queue.kind, queue.beta, hit, held, env)
             bsdf = si.bsdf(ray_d)
 
             # Emission seen along the ray (area lights on a hit, the environment on escape),
@@ -170,8 +174,6 @@ class Wavefront:
             cast = shadow_rays + 1 + skipped
 
             if first:  # alpha, and only the first-hit AOVs that were asked for
-                # Mitsuba's alpha: the environment counts as seen unless emitters are hidden.
-                env = scene.environment() is not None and not self.hide_emitters
                 first_hit = (hit | env if held is None else (hit | env) & ~held,
                              dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
                              dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
@@ -182,9 +184,9 @@ class Wavefront:
                              self._shape_index(scene, si, hit) if "shape_index" in self.aovs else None)
             last = depth + 1 == self.max_depth
             parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes, depth, seed)
-            dr.eval(contrib, cast, parts, first_hit if first else None)
+            dr.eval(contrib, cast, parts, first_hit if first else None, clear)
             queue, links = (None, []) if last else _next_level(parts, Queue)
-            levels.append(_Level(contrib, cast, links))
+            levels.append(_Level(contrib, cast, links, clear))
             if progress is not None:
                 progress(1.0 if queue is None else (depth + 1) / self.max_depth)
             del si, bsdf, parts
@@ -192,17 +194,19 @@ class Wavefront:
                 break
 
         # Bottom-up: each ray's total is its own contribution plus its children's totals.
-        L, rays = levels[-1].contrib, levels[-1].cast
+        L, rays, clear = levels[-1].contrib, levels[-1].cast, levels[-1].clear
         for level in reversed(levels[:-1]):
-            L_up, rays_up = level.contrib, level.cast
+            L_up, rays_up, clear_up = level.contrib, level.cast, level.clear
             for pos, live in level.links:
                 L_up += dr.gather(mi.Color3f, L, pos, live)
                 rays_up += dr.gather(mi.UInt32, rays, pos, live)
-            L, rays = L_up, rays_up
-            dr.eval(L, rays)
+                if clear_up is not None:
+                    clear_up += dr.gather(mi.Float, clear, pos, live)
+            L, rays, clear = L_up, rays_up, clear_up
+            dr.eval(L, rays, clear)
         valid, t, normal, albedo, position, uv, emission, index = first_hit
         return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays, position=position,
-                           uv=uv, emission=emission, shape_index=index)
+                           uv=uv, emission=emission, shape_index=index, alpha=None if clear is None else 1.0 - clear)
 
     def _shape_index(self, scene: mi.Scene, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Float:
         """1 + the place in ``scene.shapes()`` of the shape hit (of its instance, for a shape in a
