@@ -262,10 +262,13 @@ class Worker:
         try:
             spec = reader.read(usd)
             names = pipeline.blender_objects(usd, spec)
-            self._scene = mi.load_dict(reader.scene_dict(spec), parallel=False)
+            # The stage's per-ray visibility and holdouts go on the integrator (shape ids), as in a render.
+            scene = reader.scene_dict(spec, integrator=self.integrator)
+            integrator = scene.pop("integrator")
+            self._scene = mi.load_dict(scene, parallel=False)
         finally:
             shutil.rmtree(os.path.dirname(usd), ignore_errors=True)
-        self._render_integrator = mi.load_dict(self.integrator)
+        self._render_integrator = mi.load_dict(integrator)
         self._params = mi.traverse(self._scene)
         self._mpu = meters_per_unit
         self._meshes = {}
@@ -320,6 +323,7 @@ class Session:
         self.moved = 0  # transform-only updates handed over without writing
         self.last: Changes | None = None
         self._settings: dict | None = None
+        self._held_out: set[str] = set()  # the objects of the collections held out, as last written
 
     def update(self, depsgraph) -> Changes:
         """``view_update``: write the scene the first time and when more than transforms changed,
@@ -341,6 +345,12 @@ class Session:
             changes = Changes(rewrite=True, reasons=["the first update"])
         else:
             changes = classify(depsgraph.updates)
+        held_out = _held_out(depsgraph)
+        if held_out != self._held_out and not changes.rewrite:
+            # View Layer > Holdout on a collection arrives as an update of the scene alone.
+            changes.rewrite = True
+            changes.reasons.append("a collection's holdout")
+        self._held_out = held_out
         if changes.rewrite:
             self.worker.load(*write_scene(depsgraph, export, export.usd_settings(settings)))
             self.rewrites += 1
@@ -369,6 +379,12 @@ class Session:
         if self.worker is not None:
             self.worker.stop()
             self.worker = None
+
+
+def _held_out(depsgraph) -> set[str]:
+    from .export import visibility
+
+    return visibility.held_out_objects(getattr(depsgraph, "view_layer", None))
 
 
 def pipeline_message(e: Exception) -> str:

@@ -140,13 +140,18 @@ class Visibility:
         return self.hidden(si.shape, si.instance, SHADOW, hit)
 
 
-def child_kind(vis: Visibility | None, si: mi.SurfaceInteraction3f, ray: mi.Ray3f, wo: mi.Vector3f):
+def child_kind(vis: Visibility | None, si: mi.SurfaceInteraction3f, ray: mi.Ray3f, wo: mi.Vector3f, kind=None):
     """The kind of a child ray leaving ``si`` along ``wo`` (``None`` without visibility): ``REFLECTION``
-    on the side the parent came from, ``TRANSMISSION`` through the surface."""
+    on the side the parent came from, ``TRANSMISSION`` through the surface; a child that goes on
+    straight (an index-matched transmission: Blender's Alpha, written as transmission with eta 1)
+    keeps the parent's ``kind`` when given, as a transparent bounce does in Cycles."""
     if vis is None or not vis.kinds:
         return None
     same_side = dr.dot(wo, si.n) * dr.dot(ray.d, si.n) < 0
-    return dr.select(same_side, mi.UInt32(REFLECTION), mi.UInt32(TRANSMISSION))
+    out = dr.select(same_side, mi.UInt32(REFLECTION), mi.UInt32(TRANSMISSION))
+    if kind is None:
+        return out
+    return dr.select(dr.dot(wo, ray.d) > 1.0 - 1e-6, kind, out)
 
 
 def build(scene: mi.Scene, config) -> Visibility | None:

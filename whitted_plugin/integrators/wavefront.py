@@ -238,7 +238,7 @@ class Wavefront:
             beta = queue.beta * lobe.weight
             live = lobe.valid & (dr.max(beta) > self.min_weight)
             children.append((live, Queue(si.spawn_ray(lobe.wo).o, lobe.wo, beta, queue.slot,
-                                         kind=child_kind(vis, si, ray, lobe.wo))))
+                                         kind=child_kind(vis, si, ray, lobe.wo, queue.kind))))
         glossy = self.lighting.glossy
         if glossy is not None and glossy.at(depth):
             spawn = glossy.spawning(lobes.bsdfs, bsdf, hit, queue.beta)
