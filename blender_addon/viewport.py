@@ -7,7 +7,8 @@ the 3D view must be drawn. ``view_update`` sorts the depsgraph's updates (:func:
   ``is_updated_geometry``) is moved in the loaded Mitsuba scene: its vertices are re-placed from the
   positions it was loaded with, and no mesh is written again;
 * anything else (geometry, materials, lights, the world, objects added or removed) writes the
-  scene again (:mod:`.export`, which reads the depsgraph and so must run on the UI thread).
+  scene again: :mod:`.export` reads the depsgraph on the UI thread (as Blender requires) and leaves
+  the meshes' USD authoring and the save to the worker (``write_stage(deferred=True)``).
 
 The :class:`Worker` thread loads the written scene and renders progressively: a quarter-size frame
 of one sample first, then half size, then full size, then more samples averaged in, until the
@@ -152,11 +153,14 @@ class Worker:
 
     # -- handing work over (UI thread) -----------------------------------------------------------
 
-    def load(self, usd_path: str, matrices: dict, meters_per_unit: float) -> None:
+    def load(self, usd_path: str, matrices: dict, meters_per_unit: float, finish=None) -> None:
         """Load this written scene (the worker deletes its folder afterwards); ``matrices``: each
-        Blender object's world matrix as written."""
+        Blender object's world matrix as written; ``finish()``, when given, completes the file first
+        (on the worker thread: it needs no ``bpy``)."""
         with self._lock:
-            self._usd, self._moves = (usd_path, matrices, meters_per_unit), {}
+            if self._usd is not None:  # never loaded: superseded by this one
+                shutil.rmtree(os.path.dirname(self._usd[0]), ignore_errors=True)
+            self._usd, self._moves = (usd_path, matrices, meters_per_unit, finish), {}
             self._changed()
 
     def move(self, moved: dict) -> None:
@@ -251,7 +255,7 @@ class Worker:
                     self._lock.notify_all()
             level += 1
 
-    def _load(self, usd: str, written: dict, meters_per_unit: float) -> None:
+    def _load(self, usd: str, written: dict, meters_per_unit: float, finish=None) -> None:
         import mitsuba as mi
 
         import whitted_plugin
@@ -260,6 +264,8 @@ class Worker:
         from whitted_plugin import usd as reader
 
         try:
+            if finish is not None:
+                finish()
             spec = reader.read(usd)
             names = pipeline.blender_objects(usd, spec)
             # The stage's per-ray visibility and holdouts go on the integrator (shape ids), as in a render.
@@ -392,16 +398,18 @@ def pipeline_message(e: Exception) -> str:
     return f"Whitted: {text.splitlines()[-1] if text else type(e).__name__}"
 
 
-def write_scene(depsgraph, export, integrator: dict) -> tuple[str, dict, float]:
+def write_scene(depsgraph, export, integrator: dict) -> tuple[str, dict, float, object]:
     """Write the viewport's scene to a fresh temporary folder (UI thread: it reads the depsgraph);
-    returns the file, {Blender object name: world matrix as written} and the metres per unit."""
+    returns the file, {Blender object name: world matrix as written}, the metres per unit and the
+    ``finish()`` that completes the file (the worker calls it)."""
     path = os.path.join(export.temporary_folder(), export.STAGE_FILE)
-    summary = export.write_stage(depsgraph, path, camera_object=depsgraph.scene.camera, integrator=integrator)
+    summary = export.write_stage(depsgraph, path, camera_object=depsgraph.scene.camera, integrator=integrator,
+                                 deferred=True)
     matrices = {}
     for obj in depsgraph.objects:
         original = obj.original if obj.original is not None else obj
         matrices[original.name_full] = matrix_array(obj.matrix_world)
-    return path, matrices, summary.meters_per_unit
+    return path, matrices, summary.meters_per_unit, summary.finish
 
 
 def draw(engine, context, frame: Frame) -> None:

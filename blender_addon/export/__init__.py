@@ -13,6 +13,7 @@ that a Blender light renders as bright as in Cycles (see :mod:`.light`).
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdRender
@@ -41,6 +42,7 @@ class Summary:
     crop: tuple[int, int, int, int] | None = None  # x, y (from the top), width, height in pixels
     meters_per_unit: float = 1.0
     warnings: list[str] = field(default_factory=list)
+    finish: Callable[[], None] | None = None  # write_stage(deferred=True): what is left to write
 
 
 STAGE_FILE = "scene.usdc"  # the engine's stage: binary, 5x smaller and faster to write and read than text
@@ -74,7 +76,7 @@ def border_window(render, size: tuple[int, int]) -> tuple[int, int, int, int] | 
 
 def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = None,
                 camera_object=None, is_preview: bool = False, integrator: dict | None = None,
-                should_stop=None, frame_set=None) -> Summary:
+                should_stop=None, frame_set=None, deferred: bool = False) -> Summary:
     """Write the evaluated scene of ``depsgraph`` to a USD file at ``path`` (binary for a ``.usdc``
     or ``.usd`` path, text for ``.usda``).
 
@@ -85,7 +87,9 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
     :class:`~blender_addon.pipeline.Cancelled` and nothing is saved. ``frame_set(frame, subframe=...)``
     (the engine's ``RenderEngine.frame_set``, or ``Scene.frame_set`` outside a render) turns on
     Blender's motion blur when the scene asks for it: without it the frame is an instant
-    (:mod:`.motion`; previews never blur).
+    (:mod:`.motion`; previews never blur). ``deferred``: only what reads Blender is done here; the
+    meshes' USD authoring, the instances and the save are left to ``summary.finish()``, which needs no
+    ``bpy`` (the viewport calls it on its worker thread, off the UI thread).
     """
     scene = depsgraph.scene
     if integrator is None and getattr(scene, "whitted", None) is not None:
@@ -94,25 +98,40 @@ def write_stage(depsgraph, path: str, *, resolution: tuple[int, int] | None = No
     camera.check_supported(camera_object or scene.camera)  # an unsupported camera fails before any work
     layer = Sdf.Layer.CreateNew(str(path))
     stage = Usd.Stage.Open(layer)
+    pending: list[Callable[[], None]] = []  # the meshes' authoring (see mesh.write)
     summary, instances, lights = _write_scene(depsgraph, stage, resolution=resolution or render_size(scene.render),
                                       camera_object=camera_object or scene.camera, is_preview=is_preview,
-                                      should_stop=should_stop)
+                                      should_stop=should_stop, pending=pending)
     window = motion.shutter(scene.render) if frame_set is not None and not is_preview else None
     if window is not None:  # last: evaluating other times replaces the depsgraph's evaluated data
+        for author in pending:  # the time samples go on the meshes' points
+            author()
+        pending.clear()
         camera_name = _name(camera_object or scene.camera) if (camera_object or scene.camera) else None
         motion.write(stage, depsgraph, summary.camera, window, frame_set, summary.warnings, camera_name, lights)
     prim = stage.GetPrimAtPath("/Render/settings")
     for name, vtype, value in attributes:
         prim.CreateAttribute(name, vtype).Set(value)
-    del stage, prim  # the instances go straight into the layer, with no stage to recompose
-    _write_instances(layer, instances)
-    layer.Save()
+    keep = [stage]  # the meshes' authoring needs the stage; then it goes
+    del stage, prim
+
+    def finish() -> None:
+        for author in pending:
+            author()
+        keep.clear()  # the instances go straight into the layer, with no stage to recompose
+        _write_instances(layer, instances)
+        layer.Save()
+
     summary.path = str(path)
+    if deferred:
+        summary.finish = finish
+    else:
+        finish()
     return summary
 
 
 def _write_scene(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_preview=False,
-                 should_stop=None) -> tuple[Summary, list[tuple], dict[str, str]]:
+                 should_stop=None, pending: list | None = None) -> tuple[Summary, list[tuple], dict[str, str]]:
     """Write the evaluated scene into ``stage`` (see :func:`write_stage`), all but the instances,
     which it returns for :func:`_write_instances`, with the lights written as themselves ({object
     name: Xform path}, for :mod:`.motion`). The summary's ``warnings`` are the export's
@@ -128,7 +147,7 @@ def _write_scene(depsgraph, stage: Usd.Stage, *, resolution, camera_object, is_p
     stage.SetMetadata("comment", "Written by the Whitted render add-on for Blender")
     names = NameTable()
     materials = material.MaterialWriter(stage, "/root/_materials", names)
-    writer = _ObjectWriter(stage, depsgraph, names, materials, summary, mpu)
+    writer = _ObjectWriter(stage, depsgraph, names, materials, summary, mpu, pending)
 
     # Blender hands out temporary objects for instances, valid only while the iterator is on them:
     # so count first (which geometry is drawn more than once becomes an instanced prototype), then
@@ -180,8 +199,8 @@ class _ObjectWriter:
 
     PROTOTYPES = "/root/_prototypes"
 
-    def __init__(self, stage, depsgraph, names, materials, summary: Summary, mpu: float):
-        self.stage, self.depsgraph, self.names = stage, depsgraph, names
+    def __init__(self, stage, depsgraph, names, materials, summary: Summary, mpu: float, pending: list | None = None):
+        self.stage, self.depsgraph, self.names, self.pending = stage, depsgraph, names, pending
         self.materials, self.summary = materials, summary
         self.light_scale = mpu * mpu  # Cycles' light falloff is in scene units; USD's in metres
         self.uses: dict[tuple, int] = {}
@@ -229,7 +248,7 @@ class _ObjectWriter:
             return
         xf = UsdGeom.Xform.Define(self.stage, base)
         _set_matrix(xf, matrix)
-        if mesh.write(self.stage, f"{base}/mesh", obj, self.depsgraph, self.materials, summary.warnings):
+        if mesh.write(self.stage, f"{base}/mesh", obj, self.depsgraph, self.materials, summary.warnings, self.pending):
             summary.meshes += 1
         xf.GetPrim().CreateAttribute(OBJECT_NAME, Sdf.ValueTypeNames.String).Set(_name(obj))
         visibility.author(xf.GetPrim(), flags)
@@ -242,7 +261,8 @@ class _ObjectWriter:
                 self.stage.CreateClassPrim(self.PROTOTYPES)
             path = self.names.unique(f"{self.PROTOTYPES}/{self.names.clean(_name(obj))}")
             UsdGeom.Xform.Define(self.stage, path)
-            ok = mesh.write(self.stage, f"{path}/mesh", obj, self.depsgraph, self.materials, self.summary.warnings)
+            ok = mesh.write(self.stage, f"{path}/mesh", obj, self.depsgraph, self.materials, self.summary.warnings,
+                            self.pending)
             if not ok:
                 self.stage.RemovePrim(path)
             self.written[key] = Sdf.Path(path) if ok else None

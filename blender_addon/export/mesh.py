@@ -85,19 +85,25 @@ def _quad_flip(v1, v2, v3, v4) -> np.ndarray:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] > 0
 
 
-def _write_normals(usd_mesh: UsdGeom.Mesh, me, tri_loops: np.ndarray) -> None:
+def _read_normals(me) -> tuple[str, np.ndarray | None]:
     """Blender's normals in the cheapest exact form: per vertex for a smooth mesh
     (``normals_domain`` POINT), none for a flat one (FACE: the reader's faceted triangles, whose
     normals Cycles uses too), per corner otherwise (sharp edges, custom normals)."""
     domain = getattr(me, "normals_domain", "CORNER")
     if domain == "FACE":
-        return
+        return domain, None
     if domain == "POINT":
-        values = _get(me.vertex_normals, "vector", 3 * len(me.vertices), np.float32).reshape(-1, 3)
-        interpolation = UsdGeom.Tokens.vertex
-    else:
-        corner_n = _get(me.corner_normals, "vector", 3 * len(me.loops), np.float32).reshape(-1, 3)
-        values, interpolation = np.ascontiguousarray(corner_n[tri_loops]), UsdGeom.Tokens.faceVarying
+        return domain, _get(me.vertex_normals, "vector", 3 * len(me.vertices), np.float32).reshape(-1, 3)
+    return domain, _get(me.corner_normals, "vector", 3 * len(me.loops), np.float32).reshape(-1, 3)
+
+
+def _write_normals(usd_mesh: UsdGeom.Mesh, domain: str, values: np.ndarray | None, tri_loops: np.ndarray) -> None:
+    """The normals of :func:`_read_normals` on ``usd_mesh``."""
+    if values is None:
+        return
+    interpolation = UsdGeom.Tokens.vertex
+    if domain != "POINT":
+        values, interpolation = np.ascontiguousarray(values[tri_loops]), UsdGeom.Tokens.faceVarying
     normals = usd_mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(values))
     normals.SetMetadata("interpolation", interpolation)
 
@@ -115,8 +121,11 @@ def _write_corner_primvar(usd_mesh, name, type_name, vt_type, values, corner_ver
         primvar.Set(vt_type.FromNumpy(np.ascontiguousarray(values[tri_loops.ravel()])))
 
 
-def write(stage, path: str, obj, depsgraph, materials, warnings: list[str]) -> bool:
-    """Write ``obj``'s evaluated geometry as a Mesh at ``path``; False when it has no faces."""
+def write(stage, path: str, obj, depsgraph, materials, warnings: list[str], pending: list | None = None) -> bool:
+    """Write ``obj``'s evaluated geometry as a Mesh at ``path``; False when it has no faces. With a
+    ``pending`` list, only what needs Blender is done now (the depsgraph's arrays, the materials), and
+    the USD authoring of the mesh is appended to it as a callable that needs no ``bpy`` (the viewport
+    runs it on its worker thread)."""
     try:
         me = obj.to_mesh(preserve_all_data_layers=False, depsgraph=depsgraph)
     except RuntimeError as e:
@@ -125,27 +134,55 @@ def write(stage, path: str, obj, depsgraph, materials, warnings: list[str]) -> b
     if me is None:
         return False
     try:
-        return _write_mesh(stage, path, obj, me, materials, warnings)
+        author = _read_mesh(stage, path, obj, me, materials, warnings)
     finally:
         obj.to_mesh_clear()
+    if author is None:
+        return False
+    if pending is None:
+        author()
+    else:
+        pending.append(author)
+    return True
 
 
-def _write_mesh(stage, path, obj, me, materials, warnings) -> bool:
+def _read_mesh(stage, path, obj, me, materials, warnings):
+    """Read what the Mesh at ``path`` needs from ``me`` and the materials (written now); returns the
+    callable that authors it (no ``bpy`` inside), or None when there is nothing to write."""
     me.calc_loop_triangles()
     n_tri = len(me.loop_triangles)
     if n_tri == 0:
-        return False
+        return None
     points = _get(me.vertices, "co", 3 * len(me.vertices), np.float32).reshape(-1, 3)
     if not np.isfinite(points).all():
         warnings.append(f"object '{obj.name}': skipped, its vertices hold NaN or infinite coordinates")
-        return False
+        return None
     corner_vert = _attribute(me, ".corner_vert", len(me.loops), np.int32)
     if corner_vert is None:
         corner_vert = _get(me.loops, "vertex_index", len(me.loops), np.int32)
     tri_loops, tri_face = loop_triangles(me, points, corner_vert)
     face_mat = _attribute(me, "material_index", len(me.polygons), np.int32)
     mat_index = face_mat[tri_face] if face_mat is not None else np.zeros(n_tri, np.int32)
+    normals = _read_normals(me)
+    uv_layer = render_uv_layer(me)
+    uv = None if uv_layer is None else _get(uv_layer.uv, "vector", 2 * len(me.loops), np.float32).reshape(-1, 2)
+    slots = [slot.material for slot in obj.material_slots] or [None]
+    mat_index = np.clip(mat_index, 0, len(slots) - 1)
+    used = sorted(set(mat_index.tolist()))
+    bound = {i: materials.get(slots[i]) for i in used}
+    # Blender shades both sides of a surface; a refracting one needs its inside and outside.
+    double_sided = not any(materials.is_transmissive(slots[i]) for i in used)
 
+    def author() -> None:
+        _author_mesh(stage, path, points, corner_vert, tri_loops, n_tri, normals, uv, mat_index, used, bound,
+                     double_sided)
+
+    return author
+
+
+def _author_mesh(stage, path, points, corner_vert, tri_loops, n_tri, normals, uv, mat_index, used, bound,
+                 double_sided) -> None:
+    """The Mesh at ``path`` from the arrays :func:`_read_mesh` read."""
     usd_mesh = UsdGeom.Mesh.Define(stage, path)
     usd_mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
     usd_mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(n_tri, 3, dtype=np.int32)))
@@ -153,19 +190,11 @@ def _write_mesh(stage, path, obj, me, materials, warnings) -> bool:
     usd_mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     lo, hi = points.min(axis=0), points.max(axis=0)
     usd_mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
-    _write_normals(usd_mesh, me, tri_loops)
-    uv_layer = render_uv_layer(me)
-    if uv_layer is not None:
-        uv = _get(uv_layer.uv, "vector", 2 * len(me.loops), np.float32).reshape(-1, 2)
+    _write_normals(usd_mesh, *normals, tri_loops)
+    if uv is not None:
         _write_corner_primvar(usd_mesh, "st", Sdf.ValueTypeNames.TexCoord2fArray, Vt.Vec2fArray, uv,
                               corner_vert, tri_loops, len(points))
-
-    slots = [slot.material for slot in obj.material_slots] or [None]
-    mat_index = np.clip(mat_index, 0, len(slots) - 1)
-    used = sorted(set(mat_index.tolist()))
-    bound = {i: materials.get(slots[i]) for i in used}
-    # Blender shades both sides of a surface; a refracting one needs its inside and outside.
-    usd_mesh.CreateDoubleSidedAttr(not any(materials.is_transmissive(slots[i]) for i in used))
+    usd_mesh.CreateDoubleSidedAttr(double_sided)
     if len({str(m.GetPath()) for m in bound.values()}) == 1:
         UsdShade.MaterialBindingAPI.Apply(usd_mesh.GetPrim()).Bind(bound[used[0]])
     else:
@@ -175,4 +204,3 @@ def _write_mesh(stage, path, obj, me, materials, warnings) -> bool:
             subset = binding.CreateMaterialBindSubset(f"material_{i}", faces, UsdGeom.Tokens.face)
             UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(bound[i])
         binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.partition)
-    return True
