@@ -196,13 +196,16 @@ def job_viewport(scene) -> dict:
                      scene.view_layers[0].layer_collection.children["held"], "holdout", v)))
         scene.collection.objects.unlink(ball)
         coll.objects.link(ball)
+        t = time.perf_counter()
         bpy.context.view_layer.update()
         before = frame().image
+        res["first_frame_seconds"] = time.perf_counter() - t
         for i, (name, turn) in enumerate(steps):
             # Turned away from the default (a frame waited for), then back (the last one waited for too).
             for value in (name in HOLDOUT_SWITCHES, name not in HOLDOUT_SWITCHES):
                 updates.clear()
                 rewrites = session.rewrites
+                t = time.perf_counter()
                 turn(value)
                 bpy.context.view_layer.update()
                 back = value == (name not in HOLDOUT_SWITCHES)
@@ -210,7 +213,8 @@ def job_viewport(scene) -> dict:
                 res[f"{name}={value}"] = {
                     "rewrites": session.rewrites - rewrites, "reasons": [r for c in updates for r in c.reasons],
                     "difference": None if after is None else float(np.abs(after.image - before).max()),
-                    "alpha_mean": None if after is None else float(after.image[..., 3].mean())}
+                    "alpha_mean": None if after is None else float(after.image[..., 3].mean()),
+                    "seconds": time.perf_counter() - t}
         res["error"] = session.worker.error
     finally:
         if on_update in bpy.app.handlers.depsgraph_update_post:
@@ -220,12 +224,35 @@ def job_viewport(scene) -> dict:
     return {"viewport": res}
 
 
+def job_deferred(scene, out: Path) -> dict:
+    """The viewport's export (``write_stage(deferred=True)``, then ``finish()``) against the plain one:
+    the same file, byte for byte, and what each leaves on the calling thread."""
+    import importlib
+
+    export = importlib.import_module(f"{ADDON}.export")
+    veil_scene(scene)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    res = {}
+    for deferred in (False, True):
+        path = out / f"deferred_{deferred}.usdc"
+        t = time.perf_counter()
+        summary = export.write_stage(depsgraph, str(path), deferred=deferred)
+        res[f"calling_thread_{deferred}"] = time.perf_counter() - t
+        size = path.stat().st_size if path.is_file() else 0
+        if summary.finish is not None:
+            summary.finish()
+        res[f"complete_before_finish_{deferred}"] = size == path.stat().st_size  # Sdf makes an empty file at once
+        res[f"finish_{deferred}"] = summary.finish is not None
+    res["same_bytes"] = (out / "deferred_False.usdc").read_bytes() == (out / "deferred_True.usdc").read_bytes()
+    return {"deferred": res}
+
+
 def job_followups(out: Path, zip_path: str) -> dict:
     install(zip_path)
     scene = bpy.context.scene
     res: dict = {"timings": {}}
     for name, part in (("motion", lambda: job_motion(scene, out)), ("veil", lambda: job_veil(scene, out)),
-                       ("viewport", lambda: job_viewport(scene))):
+                       ("viewport", lambda: job_viewport(scene)), ("deferred", lambda: job_deferred(scene, out))):
         t = time.perf_counter()
         res.update({name: part()} if name == "motion" else part())
         res["timings"][name] = time.perf_counter() - t

@@ -89,3 +89,10 @@ def test_a_holdout_behind_a_cut_out_has_cycles_alpha(followups_job):
     assert veiled.sum() > 50
     np.testing.assert_allclose(whitted[veiled][:, 3], VEIL_ALPHA, atol=0.03)
     assert abs(whitted[..., :3].mean() / cycles[..., :3].mean() - 1) < MEAN_TOLERANCE
+
+
+def test_the_viewport_export_defers_the_usd_writing_and_writes_the_same_file(followups_job):
+    d = followups_job["deferred"]
+    assert d["finish_True"] and not d["finish_False"]
+    assert not d["complete_before_finish_True"] and d["complete_before_finish_False"]  # saved by finish()
+    assert d["same_bytes"]
