@@ -142,3 +142,21 @@ def test_a_holdout_behind_a_cut_out_keeps_the_cut_out_opacity_as_alpha_as_in_cyc
     np.testing.assert_array_equal(ours[ball & ~veiled][:, 3], 0.0)
     np.testing.assert_array_equal(ours[~ball & (floor_only > 0)][:, 3], 1.0)  # over the floor: opaque
     np.testing.assert_allclose(ours[..., :3], black[..., :3], rtol=2e-5, atol=1e-6)
+
+
+def test_an_index_matched_transmission_over_a_holdout_is_a_cut_out_for_alpha():
+    # Blender's Alpha is written as whitted_bsdf transmission with eta 1 (k_t = 1 - alpha): the ray goes
+    # on straight, keeps the camera kind (Cycles' transparent bounce) and so meets the holdout as a hole.
+    alpha = 0.4
+    veil = {"veil": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0.8, 0.8, 2.0]).scale(0.7),
+                     "bsdf": {"type": "whitted_bsdf", "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.1, 0.1]},
+                              "transmittance": 1 - alpha, "eta": 1.0}}}
+    ours = render(ball_scene({"type": "whitted", "holdout": "ball"}, extra=veil))
+    black = render(ball_scene({"type": "whitted"}, ball={"type": "diffuse", "reflectance": 0.0}, extra=veil))
+    aov = {"type": "aov", "aovs": "d:depth"}
+    floor_only = render(ball_scene(aov, ball=None))[..., 0]
+    ball = render(ball_scene(aov))[..., 0] != floor_only
+    veiled = render(ball_scene(aov, ball=None, extra=veil))[..., 0] != floor_only
+    assert (ball & veiled).sum() > 20
+    np.testing.assert_allclose(ours[ball & veiled][:, 3], alpha, rtol=1e-6)
+    np.testing.assert_allclose(ours[..., :3], black[..., :3], rtol=2e-5, atol=1e-6)
