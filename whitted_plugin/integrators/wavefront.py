@@ -15,15 +15,21 @@ so the additions happen in a fixed order and the same seed gives a bit-identical
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import weakref
 from dataclasses import dataclass
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .lights import Lighting, LightTable
-from .lobes import DELTA, SceneLobes
+from .lights import EAGER_EMITTERS, Lighting, LightTable
+from .lobes import DELTA, SceneLobes, children
+
+# Recordings a frozen step keeps (a tree has three phases: eye rays, deeper rays, the last depth;
+# glossy depths and other scenes or AOV sets add theirs); the least recently used goes beyond this.
+FROZEN_LIMIT = 24
 
 
 @dataclass
@@ -98,6 +104,34 @@ def _next_level(parts, Queue):
     return queue, links
 
 
+def _computed(tree, key: mi.UInt32):
+    """``tree`` (arrays, lists, tuples, queues) with every literal array replaced by a computed one.
+
+    A frozen function replays a literal output (a constant that no kernel computed, such as the
+    shadow rays of a scene without lights) at the width it was recorded with; one computed from
+    ``key``, an input of the same width, follows the input's width. Values are unchanged."""
+    zero = (key >> 31) >> 1  # 0, computed: Dr.Jit folds x - x, x * 0, x & 0 into literals, not this
+
+    def fix(v):
+        if v is None:
+            return v
+        if isinstance(v, (list, tuple)):
+            return type(v)(fix(x) for x in v)
+        if isinstance(v, _Queue):
+            for name in type(v).DRJIT_STRUCT:
+                setattr(v, name, fix(getattr(v, name)))
+            return v
+        if dr.depth_v(v) > 1:
+            return type(v)(*(fix(v[i]) for i in range(len(v))))
+        if v.state != dr.VarState.Literal:
+            return v
+        if dr.is_mask_v(v):
+            return dr.select(zero == 0, v, ~v)
+        return v + type(v)(zero)
+
+    return fix(tree)
+
+
 class Wavefront:
     """Traces the Whitted ray tree of a batch of primary rays."""
 
@@ -110,7 +144,9 @@ class Wavefront:
         self.ambient = mi.Color3f(ambient)
         self.has_ambient = any(float(c) > 0 for c in ambient)
         self.hide_emitters = hide_emitters
-        self._index_table = None  # (shape identities, the shapes, registry id -> 1 + place): see _shape_index
+        self._index_table = None  # (shape identities, the shapes, registry id -> 1 + place): see _shape_table
+        self.freeze = True  # replay the recorded step where can_freeze() allows (False: trace every depth)
+        self._frozen = None  # the frozen step, made on first use
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
@@ -118,61 +154,35 @@ class Wavefront:
 
         ``lobes``: the scene's delta lobes and composites (:func:`.lobes.scene_lobes`).
         ``progress(fraction)``, when given, is called after each depth.
+        Each depth runs :meth:`step`, recorded once and replayed (:meth:`frozen_step`) where
+        :meth:`can_freeze` allows, else traced anew.
         """
         n = dr.width(ray)
         seed = dr.opaque(mi.UInt32, seed)
         Queue = _queue_type(mi.variant())
         slot = dr.arange(mi.UInt32, n) if ids is None else mi.UInt32(ids)
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
+        step = self.step
+        if self.can_freeze(table, ray):
+            step = self.frozen_step()
+            if not table.count:  # its empty arrays have no JIT variable, which a recording cannot take
+                table = dataclasses.replace(table, emitter=None, stratum=None, side=None)
+        index_table = self._shape_table(scene) if "shape_index" in self.aovs else None
         levels: list[_Level] = []
         first_hit = None
         for depth in range(self.max_depth):
             first = depth == 0
-            # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
-            ray_d = mi.Ray3f(queue.o, queue.d, ray.maxt if first else dr.inf, ray.time if first else 0.0,
-                             ray.wavelengths)
-            si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
-            hit = si.is_valid()
-            bsdf = si.bsdf(ray_d)
-
-            # Emission seen along the ray (area lights on a hit, the environment on escape),
-            # local illumination by shadow rays, and the ambient term.
-            contrib = dr.zeros(mi.Color3f, dr.width(si))
-            shown = not (first and self.hide_emitters)
-            emitted = si.emitter(scene).eval(si) if shown or "emission" in self.aovs else None
-            if shown:
-                contrib += emitted
-            # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
-            c_r = None
-            if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
-                c_r = bsdf.eval_diffuse_reflectance(si, hit)
-            local, shadow_rays = self.lighting.direct(
-                scene, table, lobes, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r, queue, depth)
-            contrib += local
-            if self.has_ambient:
-                contrib += self.ambient * c_r
-            contrib *= queue.beta
-            cast = shadow_rays + 1
-
-            if first:  # alpha, and only the first-hit AOVs that were asked for
-                # Mitsuba's alpha: the environment counts as seen unless emitters are hidden.
-                env = scene.environment() is not None and not self.hide_emitters
-                first_hit = (hit | env,
-                             dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
-                             dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
-                             c_r if "albedo" in self.aovs else None,
-                             dr.select(hit, si.p, 0.0) if "position" in self.aovs else None,
-                             dr.select(hit, mi.Vector3f(si.uv.x, si.uv.y, 1.0), 0.0) if "uv" in self.aovs else None,
-                             dr.select(hit, emitted, 0.0) if "emission" in self.aovs else None,
-                             self._shape_index(scene, si, hit) if "shape_index" in self.aovs else None)
             last = depth + 1 == self.max_depth
-            parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes, depth, seed)
-            dr.eval(contrib, cast, parts, first_hit if first else None)
+            eye = (ray.maxt, ray.time, ray.wavelengths) if first else None
+            contrib, cast, parts, hits = step(scene, table, lobes, queue, seed, dr.opaque(mi.UInt32, depth),
+                                              self.phase(depth), last, eye, index_table)
+            if first:
+                first_hit = hits
             queue, links = (None, []) if last else _next_level(parts, Queue)
             levels.append(_Level(contrib, cast, links))
             if progress is not None:
                 progress(1.0 if queue is None else (depth + 1) / self.max_depth)
-            del si, bsdf, parts
+            del parts
             if queue is None:
                 break
 
@@ -189,10 +199,99 @@ class Wavefront:
         return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays, position=position,
                            uv=uv, emission=emission, shape_index=index)
 
-    def _shape_index(self, scene: mi.Scene, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Float:
-        """1 + the place in ``scene.shapes()`` of the shape hit (of its instance, for a shape in a
-        shape group), 0 on a miss: a table from Dr.Jit's registry ids (what a shape pointer holds in
-        a JIT variant) to places, rebuilt when the scene's shapes change."""
+    def phase(self, depth: int) -> int:
+        """A representative of ``depth`` for the Python-side choices of :meth:`step` (the same
+        branches are taken at both): 0 for the eye rays, ``depth`` itself where the hits spawn
+        glossy rays, else one depth for all the others, so that they share one recording."""
+        glossy = self.lighting.glossy
+        if depth == 0 or (glossy is not None and glossy.at(depth)):
+            return depth
+        return 1 if glossy is None else max(1, glossy.depth)
+
+    def can_freeze(self, table: LightTable, ray: mi.Ray3f) -> bool:
+        """Whether the step may be replayed (:meth:`frozen_step`): :attr:`freeze` is set, the backend
+        is a JIT one, no gradients are tracked through the rays, and no light samples eagerly
+        (an evaluated loop reads its state back, which a recording cannot)."""
+        return (self.freeze and dr.is_jit_v(mi.Float) and not dr.grad_enabled(ray.o, ray.d)
+                and not any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups))
+
+    def frozen_step(self):
+        """:meth:`step` as a frozen function (``dr.freeze``): traced once per input layout (a phase of
+        the tree, a scene, the AOVs), then replayed as its recorded kernels, at any width.
+
+        It holds this object only weakly: a strong reference would make a cycle through the
+        recording that Python's collector cannot see, and keep the scene's arrays alive."""
+        if self._frozen is None:
+            ref = weakref.ref(self)
+            self._frozen = dr.freeze(lambda *args: _computed(ref().step(*args), args[3].slot),
+                                     state_fn=lambda *args: ref().frozen_state(*args), limit=FROZEN_LIMIT)
+        return self._frozen
+
+    def frozen_state(self, scene, table, lobes, *args) -> list:
+        """What the step reads besides its arguments, for the recording: the objects the scene's
+        BSDFs hold (a Python BSDF's textures sit in plain Python attributes, which Dr.Jit does not
+        traverse) and the glossy rays' table of spawning BSDFs."""
+        glossy = self.lighting.glossy
+        return [[children(b) for b in lobes.bsdfs], None if glossy is None else glossy._allowed(lobes.bsdfs)]
+
+    def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
+             level: int, last: bool, eye=None, index_table: mi.Float | None = None):
+        """One depth of the tree: intersect the live rays of ``queue``, shade them, spawn their children.
+
+        ``depth``: the tree depth (an opaque ``UInt32``, which keys the random numbers); ``level``:
+        the same depth as a Python int (or its :meth:`phase`) for the choices made in Python;
+        ``last``: whether no children follow; ``eye``: the eye rays' ``(maxt, time, wavelengths)``
+        at depth 0, else None; ``index_table``: see :meth:`_shape_table`. Returns each ray's own
+        contribution (weighted by its throughput), the rays it cast, the children as ``(live mask,
+        queue)`` pairs, uncompacted, and at depth 0 the first-hit values (alpha, then the AOVs).
+        A function of its arguments alone, so that it can be recorded and replayed."""
+        first = level == 0
+        # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
+        maxt, time, wavelengths = eye if first else (dr.inf, 0.0, mi.Ray3f().wavelengths)
+        ray_d = mi.Ray3f(queue.o, queue.d, maxt, time, wavelengths)
+        si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
+        hit = si.is_valid()
+        bsdf = si.bsdf(ray_d)
+
+        # Emission seen along the ray (area lights on a hit, the environment on escape),
+        # local illumination by shadow rays, and the ambient term.
+        contrib = dr.zeros(mi.Color3f, dr.width(si))
+        shown = not (first and self.hide_emitters)
+        emitted = si.emitter(scene).eval(si) if shown or "emission" in self.aovs else None
+        if shown:
+            contrib += emitted
+        # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
+        c_r = None
+        if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
+            c_r = bsdf.eval_diffuse_reflectance(si, hit)
+        local, shadow_rays = self.lighting.direct(
+            scene, table, lobes, si, bsdf, queue.slot, seed, depth, hit, c_r, queue, level)
+        contrib += local
+        if self.has_ambient:
+            contrib += self.ambient * c_r
+        contrib *= queue.beta
+        cast = shadow_rays + 1
+
+        first_hit = None
+        if first:  # alpha, and only the first-hit AOVs that were asked for
+            # Mitsuba's alpha: the environment counts as seen unless emitters are hidden.
+            env = scene.environment() is not None and not self.hide_emitters
+            first_hit = (hit | env,
+                         dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
+                         dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
+                         c_r if "albedo" in self.aovs else None,
+                         dr.select(hit, si.p, 0.0) if "position" in self.aovs else None,
+                         dr.select(hit, mi.Vector3f(si.uv.x, si.uv.y, 1.0), 0.0) if "uv" in self.aovs else None,
+                         dr.select(hit, emitted, 0.0) if "emission" in self.aovs else None,
+                         self._shape_index(index_table, si, hit) if "shape_index" in self.aovs else None)
+        Queue = _queue_type(mi.variant())
+        parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes, level, seed)
+        dr.eval(contrib, cast, parts, first_hit)
+        return contrib, cast, parts, first_hit
+
+    def _shape_table(self, scene: mi.Scene) -> mi.Float:
+        """A table from Dr.Jit's registry ids (what a shape pointer holds in a JIT variant) to 1 +
+        the place in ``scene.shapes()``, rebuilt when the scene's shapes change."""
         shapes = scene.shapes()
         key = tuple(id(s) for s in shapes)
         if self._index_table is None or self._index_table[0] != key:
@@ -200,7 +299,12 @@ class Wavefront:
             table = np.zeros(int(ids.max(initial=0)) + 1, np.float32)
             table[ids] = np.arange(1, len(ids) + 1, dtype=np.float32)
             self._index_table = (key, shapes, mi.Float(table))
-        table = self._index_table[2]
+        return self._index_table[2]
+
+    @staticmethod
+    def _shape_index(table: mi.Float, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Float:
+        """1 + the place in ``scene.shapes()`` of the shape hit (of its instance, for a shape in a
+        shape group), 0 on a miss; ``table`` from :meth:`_shape_table`."""
         inst = dr.reinterpret_array(mi.UInt32, si.instance)
         rid = dr.select(inst > 0, inst, dr.reinterpret_array(mi.UInt32, si.shape))
         return dr.select(hit, dr.gather(mi.Float, table, rid, hit & (rid < dr.width(table))), 0.0)
