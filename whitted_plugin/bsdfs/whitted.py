@@ -128,6 +128,15 @@ def define() -> type:
             self.exponent.traverse(callback)
             self.eta.traverse(callback)
 
+        def literals(self) -> tuple:
+            """The Python values that its kernels hold as constants (the constant parameters, the lobes,
+            the options): a frozen caller (the integrator's replayed step) keys its recordings by them,
+            since ``params.update()`` changes them without changing any traversed array's layout."""
+            colours = tuple(None if p is None or p.constant is None else tuple(p.constant)
+                            for p in (self.c_r, self.c_p, self.k_s, self.k_t))
+            return (colours, self.exponent.constant, self.eta.constant, self.fresnel, self.c_p_derived,
+                    tuple(int(f) for f in self.m_components))
+
         def parameters_changed(self, keys=()):
             keys = list(keys)
             c_r_changed = self.c_r.changed(keys)

@@ -81,25 +81,25 @@ class _Level:
 
 
 def _next_level(parts, Queue):
-    """Concatenate the children of all kinds into the next queue, and link parents to them."""
-    offset = 0
-    links, pieces = [], []
-    for live, child in parts:
-        idx = dr.compress(live)
-        n = dr.width(idx)
-        links.append((offset + dr.prefix_sum(mi.UInt32(live)), live))
-        pieces.append((idx, child, offset, n))
-        offset += n
-    pieces = [p for p in pieces if p[3]]
-    if not pieces:
+    """Concatenate the children of all kinds into the next queue, and link parents to them.
+
+    One exclusive scan over the live masks of every kind, side by side, gives each live child its
+    place (the kinds in order, each kind's rays in lane order, as compressing each would); one read
+    of the total sizes the queue, and one kernel scatters every kind into it."""
+    if not parts:
+        return None, []
+    n = dr.width(parts[0][0])
+    live = dr.concat([mi.UInt32(m) for m, _ in parts])
+    place = dr.prefix_sum(live)
+    end = len(parts) * n - 1
+    total = (dr.gather(mi.UInt32, place, end) + dr.gather(mi.UInt32, live, end))[0]  # the one read
+    lane = dr.arange(mi.UInt32, n)
+    links = [(dr.gather(mi.UInt32, place, lane + k * n), m) for k, (m, _) in enumerate(parts)]
+    if total == 0:
         return None, links
-    if len(pieces) == 1:
-        idx, child, _, _ = pieces[0]
-        queue = dr.gather(Queue, child, idx)
-    else:
-        queue = dr.empty(Queue, offset)  # every element is written below
-        for idx, child, start, n in pieces:
-            dr.scatter(queue, dr.gather(Queue, child, idx), dr.arange(mi.UInt32, n) + start)
+    queue = dr.empty(Queue, total)  # every element is written below
+    for (pos, m), (_, child) in zip(links, parts, strict=True):
+        dr.scatter(queue, child, pos, m)
     dr.eval(queue)  # evaluate before the next kernel reads it (scatters leave it dirty)
     return queue, links
 
@@ -147,6 +147,7 @@ class Wavefront:
         self._index_table = None  # (shape identities, the shapes, registry id -> 1 + place): see _shape_table
         self.freeze = True  # replay the recorded step where can_freeze() allows (False: trace every depth)
         self._frozen = None  # the frozen step, made on first use
+        self._held = None  # (scene lobes, the objects their BSDFs hold): see frozen_state
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
@@ -224,15 +225,21 @@ class Wavefront:
         if self._frozen is None:
             ref = weakref.ref(self)
             self._frozen = dr.freeze(lambda *args: _computed(ref().step(*args), args[3].slot),
-                                     state_fn=lambda *args: ref().frozen_state(*args), limit=FROZEN_LIMIT)
+                                     state_fn=lambda *args: ref().frozen_state(*args), limit=FROZEN_LIMIT,
+                                     warn_after=FROZEN_LIMIT)
         return self._frozen
 
     def frozen_state(self, scene, table, lobes, *args) -> list:
         """What the step reads besides its arguments, for the recording: the objects the scene's
         BSDFs hold (a Python BSDF's textures sit in plain Python attributes, which Dr.Jit does not
-        traverse) and the glossy rays' table of spawning BSDFs."""
+        traverse), the Python values a Python BSDF bakes into its kernels (its ``literals()``: a
+        change records anew) and the glossy rays' table of spawning BSDFs."""
         glossy = self.lighting.glossy
-        return [[children(b) for b in lobes.bsdfs], None if glossy is None else glossy._allowed(lobes.bsdfs)]
+        if self._held is None or self._held[0] is not lobes:  # what the BSDFs hold changes with the scene only
+            self._held = (lobes, [children(b) for b in lobes.bsdfs])
+        return [self._held[1],
+                [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
+                None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
              level: int, last: bool, eye=None, index_table: mi.Float | None = None):
