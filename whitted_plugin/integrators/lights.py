@@ -172,6 +172,11 @@ class Lighting:
         straight-through transmittance, the sum of its delta transmission lobes in importance mode
         (no radiance scaling; exact for composites, see :mod:`.lobes`) plus any null (cut-out)
         transmission.
+
+        Most shadow rays end at their first segment, unblocked or at an opaque occluder: an
+        any-hit ``ray_test`` settles the unblocked ones, and only the blocked ones follow the
+        segments (the first again, with ``ray_intersect``, to find what blocks it). ``rays`` counts
+        the segments, as the loop alone did.
         """
         T = mi.Color3f(1.0)
         rays = mi.UInt32(0)
@@ -198,6 +203,7 @@ class Lighting:
             ray = dr.select(active, si.spawn_ray_to(target), ray)
             return ray, T, rays, segment, active
 
-        _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, mi.Bool(active)), cond, body,
+        blocked = scene.ray_test(ray, active)
+        _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, mi.Bool(blocked)), cond, body,
                                          label="whitted_transmissive_shadow")
-        return dr.select(active, T, 0.0), rays
+        return dr.select(active, T, 0.0), dr.select(active & ~blocked, 1, rays)
