@@ -1,0 +1,82 @@
+"""The per-depth step replayed from its recording (dr.freeze) against the step traced anew, and the
+shadow rays that test before they follow segments against the loop that follows every one."""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from whitted_plugin.bench.common import classic_scene
+from whitted_plugin.integrators import lights
+
+AOVS = "depth,normal,albedo,rays,shape_index"
+
+
+def render_both(scene: mi.Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The scene rendered with the frozen step and with the plain one (same seed)."""
+    wavefront = scene.integrator().wavefront
+    out = []
+    for frozen in (True, False):
+        wavefront.freeze = frozen
+        out.append(np.array(mi.render(scene, seed=3)))
+    wavefront.freeze = True
+    return out[0], out[1]
+
+
+def test_the_frozen_step_renders_bit_identical_images_at_every_width_it_replays():
+    # Recorded on the first frame's widths, replayed at other sizes (each depth's queue differs too).
+    for res in (12, 20):
+        frozen, plain = render_both(classic_scene((res, res), aovs=AOVS))
+        assert frozen.shape == (res, res, 3 + 9)  # RGB and the AOVs
+        assert np.array_equal(frozen, plain)
+
+
+def test_the_frozen_step_follows_parameter_updates_of_python_and_mitsuba_objects():
+    scene = classic_scene((16, 16))
+    params = mi.traverse(scene)
+    names = list(params.keys())
+    before, _ = render_both(scene)
+    for key, value in (("reflectivity", mi.Color3f(0.2, 0.5, 0.1)),  # a constant of the Python BSDF
+                       ("color0.value", mi.Color3f(0.1, 0.9, 0.1)),  # a texture it holds
+                       ("intensity", mi.Color3f(30.0, 10.0, 10.0))):  # a Mitsuba emitter
+        params[next(k for k in names if key in k)] = value
+        params.update()
+        frozen, plain = render_both(scene)
+        assert not np.array_equal(plain, before)
+        assert np.array_equal(frozen, plain)
+        before = plain
+
+
+def _every_segment(self, scene, lobes, ray, ds, active):
+    """The reference: every shadow ray follows its segments with ray_intersect from the first one on."""
+    T, rays, segment = mi.Color3f(1.0), mi.UInt32(0), mi.UInt32(0)
+
+    def body(ray, T, rays, segment, active):
+        si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
+        rays += dr.select(active, 1, 0)
+        hit = active & si.is_valid()
+        bsdf = si.bsdf(ray)
+        t = dr.zeros(mi.Color3f, dr.width(hit))
+        for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Importance, lights.TRANSMISSION, hit):
+            t += dr.select(lobe.valid, lobe.weight, 0.0)
+        t += bsdf.eval_null_transmission(si, hit)
+        T = dr.select(hit, T * t, T)
+        segment += 1
+        active = hit & (dr.max(T) > 0)
+        T = dr.select(active & (segment >= self.max_segments), 0.0, T)
+        active &= segment < self.max_segments
+        return dr.select(active, si.spawn_ray_to(ds.p), ray), T, rays, segment, active
+
+    _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, mi.Bool(active)), lambda *s: s[-1], body)
+    return dr.select(active, T, 0.0), rays
+
+
+def test_shadows_tested_first_equal_every_segment_followed_with_their_ray_counts(monkeypatch):
+    scene = classic_scene((24, 24), aovs="rays")  # transmissive shadows through the glass sphere
+    scene.integrator().wavefront.freeze = False
+    tested_first = np.array(mi.render(scene, seed=1))
+    monkeypatch.setattr(lights.Lighting, "_transmittance", _every_segment)
+    followed = np.array(mi.render(scene, seed=1))
+    assert followed[..., :3].max() > 0
+    assert np.array_equal(tested_first, followed)  # colour and the rays channel
