@@ -12,6 +12,8 @@ has gradients enabled; then it uses the member itself, so derivatives reach it.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import drjit as dr
 import mitsuba as mi
 
@@ -34,7 +36,13 @@ class Param:
     ``mi.traverse`` names a constant ``name`` and a texture's own parameters ``name.*`` (e.g.
     ``name.data`` for a bitmap). (Not ``name.value``: Mitsuba tells a node only the last part of a
     dotted key, so a member must have a name without dots.)
+
+    ``DRJIT_STRUCT`` makes it a PyTree that Dr.Jit traverses inside the BSDF that holds it: a frozen
+    function (the integrator's replayed step) must find every array and texture that the BSDFs of
+    every live scene use, since a virtual call traces all of them.
     """
+
+    DRJIT_STRUCT: ClassVar[dict] = {"texture": mi.Texture, "value": mi.Color3f}
 
     def __init__(self, value, name: str = "value"):
         self.name = name
@@ -89,7 +97,10 @@ class Param:
 
 
 class ScalarParam:
-    """A float parameter kept as a differentiable ``mi.Float`` member (``mi.traverse`` key ``name``)."""
+    """A float parameter kept as a differentiable ``mi.Float`` member (``mi.traverse`` key ``name``),
+    traversable by Dr.Jit as :class:`Param` is."""
+
+    DRJIT_STRUCT: ClassVar[dict] = {"value": mi.Float}
 
     def __init__(self, value: float, name: str):
         self.name = name

@@ -22,7 +22,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 SIZES = dict(mode="test", repeats=1, limit_repeats=1, throughput_res=64, throughput_spp=1,
              path_res=48, path_spps=[1, 16, 256], resolutions=[32, 64], resolution_spp=1,
              triangles=[1_000, 4_000], triangle_res=32, triangle_spp=1, depths=[1, 2], depth_res=32, depth_spp=1,
-             latency_res=32, latency_spp=1, adaptive_res=32, memory=(64, 48, 1))
+             latency_res=32, latency_spp=1, adaptive_res=32, memory=(64, 48, 1), fixed_sizes=[16, 32],
+             fixed_ratio_points=[[32, 1]], fixed_own_res=32, fixed_small_res=16, fixed_live_counts=[1, 2])
 WARM_RUNS = 1  # fresh processes on the filled kernel cache (the bench's default is 3)
 BENCH = f"""
 import dataclasses, functools, sys
@@ -62,11 +63,11 @@ def test_the_sizes_asked_for_are_the_sizes_run(quick):
 def test_table_has_every_item_and_every_verdict(quick):
     r, j, _ = quick
     for heading in ("== 1. limit", "== 2. whitted", "== 3. against Mitsuba path", "== 4. scaling",
-                    "== 5. adaptive", "== 6. peak memory", "== targets"):
+                    "== fixed cost per frame", "== 5. adaptive", "== 6. peak memory", "== targets"):
         assert heading in r.stdout, heading
     # the section's lines, up to the blank line before "figures written to"
     lines = r.stdout.split("\n== targets\n", 1)[1].split("\n\n", 1)[0].splitlines()
-    assert len(lines) == len(j["targets"]) == 9
+    assert len(lines) == len(j["targets"]) == 13
     for line, t in zip(lines, j["targets"], strict=True):
         # "<target>  <shown>: met" with the JSON's verdict, not "met" somewhere in "NOT met"
         assert line.startswith(t["target"]) and line.endswith(f"  {t['shown']}: {VERDICT[t['met']]}"), (line, t)
@@ -211,7 +212,7 @@ def test_targets_are_judged_by_their_numbers(quick):
     """Each verdict recomputed from the figures it names, with the thresholds the names state."""
     _, j, _ = quick
     targets = {t["target"]: t for t in j["targets"]}
-    assert len(targets) == len(j["targets"]) == 9
+    assert len(targets) == len(j["targets"]) == 13
 
     def judged(name: str, value, met) -> None:
         t = targets.pop(name)
@@ -252,7 +253,40 @@ def test_targets_are_judged_by_their_numbers(quick):
     for w in j["vs_path"]["whitted"]:
         ratio = w["equal_time"]["path_rmse"] / w["rmse"]
         judged(f"equal-time error >= 20x lower than path (whitted {w['config']})", ratio, ratio >= 20.0)
+
+    f = j["fixed_cost"]
+    for x in f["rays_vs_intersect"]:  # (32, 1) here: judged only at the issue's sizes
+        goal = {(512, 1): 0.85, (1024, 4): 1.0}.get((x["resolution"], x["spp"]))
+        judged(f"rays/s at {x['resolution']}^2 {x['spp']} spp >= {goal} x ray_intersect", x["ratio"],
+               None if goal is None else x["ratio"] >= goal)
+    o = f["own_rays"]
+    alone = o["frame_ms"] / o["alone_ms"]
+    judged("frame <= 1.3x its own rays traced alone", alone, alone <= 1.3)
+    k = f["fit"]["whitted"]["a_ms"] / f["fit"]["path"]["a_ms"]
+    judged("fixed cost a <= 2x path's", k, k <= 2.0)
+    w = f["warm_small"]
+    judged(f"warm {w['resolution']}x{w['resolution']} frame < 10 ms", w["median_ms"],
+           (w["median_ms"] < 10.0) if w["resolution"] == 64 else None)
     assert not targets, f"targets nobody checked: {list(targets)}"
+
+
+def test_fixed_cost_fits_its_points_and_counts_the_rays_it_replays(quick):
+    _, j, _ = quick
+    f = j["fixed_cost"]
+    for name in ("whitted", "path", "direct"):
+        points = f["fit"][name]["points"]
+        assert [p["resolution"] for p in points] == SIZES["fixed_sizes"]
+        _, a = np.polyfit([p["rays"] for p in points], [p["median_ms"] for p in points], 1)
+        assert f["fit"][name]["a_ms"] == pytest.approx(a, rel=1e-6, abs=1e-9), name
+    # whitted counts every ray it casts (more than its pixels); path and direct are fitted per camera ray
+    assert all(p["rays"] > p["resolution"] ** 2 for p in f["fit"]["whitted"]["points"])
+    assert all(p["rays"] == p["resolution"] ** 2 for p in f["fit"]["path"]["points"])
+    o = f["own_rays"]
+    assert o["resolution"] == SIZES["fixed_own_res"] and o["depths"] >= 2
+    # the replay casts the frame's camera and deeper rays, and a shadow segment from lit hits only
+    assert o["resolution"] ** 2 < o["rays_alone"] <= 2 * o["rays_frame"]
+    assert [x["scenes"] for x in f["live_scenes"]["rows"]] == SIZES["fixed_live_counts"]
+    assert f["warm_small"]["kernels_launched"] > 0
 
 
 def test_plots_are_pngs(quick):

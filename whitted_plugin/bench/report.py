@@ -8,6 +8,12 @@ from .memory import TARGET_GIB
 RAYS_TARGET = 0.60
 LATENCY_TARGET_S = 1.0
 EQUAL_TIME_TARGET = 20.0
+# The fixed cost per frame (issue 14): rays/s against ray_intersect per (resolution, spp), the frame
+# against its own rays alone, the fixed cost against path's, a warm 64 x 64 frame.
+RATIO_TARGETS = {(512, 1): 0.85, (1024, 4): 1.0}
+ALONE_TARGET = 1.3
+A_VS_PATH_TARGET = 2.0
+SMALL_FRAME_TARGET_MS = 10.0
 
 
 def _verdict(met: bool | None) -> str:
@@ -34,6 +40,22 @@ def targets(r: dict) -> list[dict]:
                     "value": row["primary_vs_grid"],
                     "shown": f"{100 * row['primary_vs_grid']:.0f} % rays, error x{row['rmse_vs_grid']:.2f}",
                     "met": row["meets_target"]})
+    f = r.get("fixed_cost")
+    if f:
+        for x in f["rays_vs_intersect"]:
+            goal = RATIO_TARGETS.get((x["resolution"], x["spp"]))
+            out.append({"target": f"rays/s at {x['resolution']}^2 {x['spp']} spp >= {goal} x ray_intersect",
+                        "value": x["ratio"], "shown": f"{x['ratio']:.2f}",
+                        "met": None if goal is None else x["ratio"] >= goal})
+        o = f["own_rays"]
+        out.append({"target": f"frame <= {ALONE_TARGET}x its own rays traced alone", "value": o["frame_vs_alone"],
+                    "shown": f"{o['frame_vs_alone']:.2f}x", "met": o["frame_vs_alone"] <= ALONE_TARGET})
+        k = f["fit"]["a_vs_path"]
+        out.append({"target": f"fixed cost a <= {A_VS_PATH_TARGET:.0f}x path's", "value": k, "shown": f"{k:.1f}x",
+                    "met": k <= A_VS_PATH_TARGET})
+        w, res = f["warm_small"]["median_ms"], f["warm_small"]["resolution"]
+        out.append({"target": f"warm {res}x{res} frame < {SMALL_FRAME_TARGET_MS:.0f} ms", "value": w,
+                    "shown": f"{w:.1f} ms", "met": (w < SMALL_FRAME_TARGET_MS) if res == 64 else None})
     m = r["memory"]
     out.append({"target": f"3840x2160 16 spp within {TARGET_GIB:.0f} GiB peak RSS", "value": m["peak_rss_gib"],
                 "shown": f"{m['peak_rss_gib']:.2f} GiB ({m['measured']})",
@@ -132,6 +154,29 @@ def table(r: dict) -> str:
     nr = lat["new_resolution"]
     row(f"  warm cache, unseen resolution {nr['resolution'][0]}^2", f"{nr['first_render_s']:.2f} s, "
                                                                    f"{nr['kernels_compiled']} kernels recompiled")
+
+    f = r.get("fixed_cost")
+    if f:
+        head("fixed cost per frame, classic scene, 1 spp (fit t = a + b x rays; path, direct: camera rays)")
+        for name in ("whitted", "path", "direct"):
+            x = f["fit"][name]
+            points = ", ".join(f"{p['resolution']}^2 {p['median_ms']:.1f} ms" for p in x["points"])
+            row(f"{name}: a, 1/b", f"{x['a_ms']:.1f} ms, {_m(x['rays_per_s_marginal'])} ({points})")
+        row("  whitted's a against path's", f"{f['fit']['a_vs_path']:.1f}x")
+        w = f["warm_small"]
+        row(f"warm {w['resolution']}x{w['resolution']} frame",
+            f"{w['median_ms']:.1f} ms, {w['kernels_launched']} kernel launches ({w['kernel_execution_ms']:.1f} ms "
+            "executing)")
+        live = f["live_scenes"]["rows"]
+        row(f"  with {' / '.join(str(x['scenes']) for x in live)} scenes alive",
+            " / ".join(f"{x['median_ms']:.1f} ms" for x in live))
+        o = f["own_rays"]
+        row(f"frame against its own rays alone ({o['resolution']}^2)",
+            f"{o['frame_ms']:.1f} ms against {o['alone_ms']:.1f} ms = {o['frame_vs_alone']:.2f}x "
+            f"({o['rays_frame']:,} rays cast, {o['rays_alone']:,} replayed; per ray {o['per_ray_vs_alone']:.2f}x)")
+        for x in f["rays_vs_intersect"]:
+            row(f"rays/s at {x['resolution']}^2 {x['spp']} spp (best run)",
+                f"{_m(x['rays_per_s'])} against ray_intersect {_m(x['ray_intersect_rays_per_s'])}: {x['ratio']:.2f}")
 
     a = r["adaptive"]
     head(f"5. adaptive against grid 4x4, classic scene {a['resolution'][0]}^2 (reference: grid 16x16)")

@@ -9,7 +9,20 @@ from pathlib import Path
 
 import mitsuba as mi
 
-from . import adaptive, blender_export, farm, glossy, instancers, lens_time, limit, memory, scaling, throughput, vs_path
+from . import (
+    adaptive,
+    blender_export,
+    farm,
+    fixed_cost,
+    glossy,
+    instancers,
+    lens_time,
+    limit,
+    memory,
+    scaling,
+    throughput,
+    vs_path,
+)
 from .common import classic_scene, machine, versions
 from .report import table, targets
 
@@ -48,6 +61,11 @@ class Config:
     lens_time_spps: list[int] = field(default_factory=lambda: [1, 4, 16, 64, 256])
     glossy_res: tuple[int, int] = (0, 0)  # glossy rays: cost against error, and against path (0: not run)
     glossy_ref_spp: int = 4096
+    fixed_sizes: list[int] = field(default_factory=lambda: list(fixed_cost.FIT_SIZES))  # the fixed cost per frame
+    fixed_ratio_points: list[tuple[int, int]] = field(default_factory=lambda: list(fixed_cost.RATIO_POINTS))
+    fixed_own_res: int = 512  # the frame against its own rays
+    fixed_small_res: int = fixed_cost.SMALL  # the warm small frame, and with other scenes alive
+    fixed_live_counts: list[int] = field(default_factory=lambda: list(fixed_cost.LIVE_COUNTS))
 
 
 FULL = Config("full", repeats=5, limit_repeats=7, throughput_res=1024, throughput_spp=4,
@@ -61,7 +79,7 @@ QUICK = Config("quick", repeats=2, limit_repeats=2, throughput_res=512, throughp
                resolutions=[256, 512, 1024, 2048], resolution_spp=1,
                triangles=[1_000, 10_000, 100_000, 1_000_000], triangle_res=256, triangle_spp=1,
                depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4),
-               instancer_counts=[700, 7_000])
+               instancer_counts=[700, 7_000], fixed_sizes=[64, 128, 256], fixed_ratio_points=[(512, 1)])
 FULL = replace(FULL, blender_export=True)  # item 9: a Blender process of its own, the full mode only
 FULL = replace(FULL, farm_frames=24)  # item 8 starts two local clusters (about a minute): the full mode only
 FULL = replace(FULL, lens_time_res=128)  # lens and time: minutes of path references, the full mode only
@@ -107,6 +125,8 @@ def run(config: Config, log=lambda msg: print(msg, file=sys.stderr, flush=True))
         "max_depth": _step(log, "4 scaling: max_depth", scaling.max_depth, c.depths, c.depth_res, c.depth_spp),
         "latency": _step(log, "4 first-render latency", scaling.latency, c.latency_res, c.latency_spp),
     }
+    r["fixed_cost"] = _step(log, "fixed cost per frame", fixed_cost.measure, c.fixed_sizes, c.repeats,
+                            c.fixed_ratio_points, c.fixed_own_res, c.fixed_small_res, c.fixed_live_counts)
     r["adaptive"] = _step(log, "5 adaptive vs grid", adaptive.measure, c.adaptive_res, c.repeats)
     r["memory"] = _step(log, "6 peak memory", memory.measure, *c.memory)
     r["instancers"] = _step(log, "7 point instancers", instancers.measure, c.instancer_counts, *c.instancer_size,

@@ -25,7 +25,7 @@ import mitsuba as mi
 import numpy as np
 
 from .lights import EAGER_EMITTERS, Lighting, LightTable
-from .lobes import DELTA, SceneLobes, children
+from .lobes import DELTA, SceneLobes
 
 # Recordings a frozen step keeps (a tree has three phases: eye rays, deeper rays, the last depth;
 # glossy depths and other scenes or AOV sets add theirs); the least recently used goes beyond this.
@@ -147,7 +147,6 @@ class Wavefront:
         self._index_table = None  # (shape identities, the shapes, registry id -> 1 + place): see _shape_table
         self.freeze = True  # replay the recorded step where can_freeze() allows (False: trace every depth)
         self._frozen = None  # the frozen step, made on first use
-        self._held = None  # (scene lobes, the objects their BSDFs hold): see frozen_state
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
@@ -230,15 +229,11 @@ class Wavefront:
         return self._frozen
 
     def frozen_state(self, scene, table, lobes, *args) -> list:
-        """What the step reads besides its arguments, for the recording: the objects the scene's
-        BSDFs hold (a Python BSDF's textures sit in plain Python attributes, which Dr.Jit does not
-        traverse), the Python values a Python BSDF bakes into its kernels (its ``literals()``: a
-        change records anew) and the glossy rays' table of spawning BSDFs."""
+        """What keys the step's recordings besides its arguments: the Python values a Python BSDF
+        bakes into its kernels (its ``literals()``; ``params.update()`` changes them without changing
+        any array's layout, so a change records anew) and the glossy rays' table of spawning BSDFs."""
         glossy = self.lighting.glossy
-        if self._held is None or self._held[0] is not lobes:  # what the BSDFs hold changes with the scene only
-            self._held = (lobes, [children(b) for b in lobes.bsdfs])
-        return [self._held[1],
-                [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
+        return [[b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,

@@ -1,0 +1,190 @@
+"""The fixed cost of a frame: what ``whitted`` pays beyond its rays, at the small sizes users render.
+
+On the classic scene at 1 spp (the scene's sampler, box filter), warm, medians of repeated runs:
+
+* ``fit``: time = a + b * rays over several square sizes for ``whitted`` (rays: every ray it casts,
+  shadow segments included), Mitsuba's ``path`` (max_depth 9) and ``direct`` (rays: their camera
+  rays, so their 1/b is camera samples per second); a is the fixed cost per frame;
+* ``warm_small``: one warm 64 x 64 frame (the viewport's first frame), and its kernel launches;
+* ``live_scenes``: the same 64 x 64 frame with 1, 5 and 10 copies of the scene alive in the process;
+* ``own_rays``: the frame against its own rays traced alone: the camera rays and each depth's queue
+  through ``ray_intersect`` (every field evaluated), then, from each hit, one shadow segment to
+  the scene's point light through ``ray_test``;
+* ``rays_vs_intersect``: rays per second of the frame against ``ray_intersect`` on as many camera
+  rays in the same run (best runs), at 512^2 1 spp and 1024^2 4 spp (the bench's item 1 rays).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from . import limit
+from .common import classic_scene, kernel_log, render, sync, time_runs
+
+FIT_SIZES = (64, 128, 256, 512)
+SMALL = 64
+LIVE_COUNTS = (1, 5, 10)
+RATIO_POINTS = ((512, 1), (1024, 4))
+REFERENCE_INTEGRATORS = {"path": {"type": "path", "max_depth": 9}, "direct": {"type": "direct"}}
+
+
+def _fit(sizes: list[int], times: list[float], rays: list[int]) -> dict:
+    b, a = np.polyfit(np.asarray(rays, float), np.asarray(times, float), 1)
+    return {"a_ms": 1e3 * float(a), "rays_per_s_marginal": float(1.0 / b) if b > 0 else float("inf"),
+            "points": [{"resolution": s, "median_ms": 1e3 * t, "rays": r} for s, t, r in zip(sizes, times, rays,
+                                                                                            strict=True)]}
+
+
+def fit(sizes=FIT_SIZES, repeats: int = 5) -> dict:
+    """Time against rays for whitted, path and direct on the classic scene at ``sizes`` (1 spp)."""
+    out = {}
+    rows = {name: ([], []) for name in ("whitted", *REFERENCE_INTEGRATORS)}
+    for res in sizes:
+        scene = classic_scene((res, res))
+        timing, _ = time_runs(lambda k, s=scene: render(s, 1, seed=0), repeats, warmup=2)
+        rows["whitted"][0].append(timing.median)
+        rows["whitted"][1].append(scene.integrator().stats.rays)
+        for name, spec in REFERENCE_INTEGRATORS.items():
+            integrator = mi.load_dict(spec)
+
+            def run(k, s=scene, i=integrator):
+                image = mi.render(s, integrator=i, spp=1, seed=0)
+                dr.eval(image)
+                sync()
+
+            timing, _ = time_runs(run, repeats, warmup=2)
+            rows[name][0].append(timing.median)
+            rows[name][1].append(res * res)
+        del scene
+    for name, (times, rays) in rows.items():
+        out[name] = _fit(list(sizes), times, rays)
+    out["a_vs_path"] = out["whitted"]["a_ms"] / out["path"]["a_ms"] if out["path"]["a_ms"] > 0 else float("inf")
+    return out
+
+
+def warm_small(repeats: int = 9, res: int = SMALL) -> dict:
+    """A warm ``res`` x ``res`` frame: median time, kernel launches and their execution time."""
+    scene = classic_scene((res, res))
+    timing, _ = time_runs(lambda k: render(scene, 1, seed=0), repeats, warmup=2)
+    with kernel_log() as ks:
+        render(scene, 1, seed=0)
+    return {"resolution": res, **timing.to_dict(), "median_ms": 1e3 * timing.median,
+            "kernels_launched": ks.launched, "kernel_execution_ms": ks.execution_ms, "codegen_ms": ks.codegen_ms}
+
+
+def live_scenes(counts=LIVE_COUNTS, repeats: int = 7, res: int = SMALL) -> dict:
+    """The warm ``res`` x ``res`` frame of one scene while ``count`` copies of it are alive (each rendered once)."""
+    rows = []
+    alive: list = []
+    for count in counts:
+        while len(alive) < count:
+            scene = classic_scene((res, res))
+            render(scene, 1, seed=0)
+            alive.append(scene)
+        timing, _ = time_runs(lambda k: render(alive[0], 1, seed=0), repeats, warmup=2)
+        rows.append({"scenes": count, "median_ms": 1e3 * timing.median})
+    alive.clear()
+    gc.collect()
+    base = rows[0]["median_ms"]
+    for r in rows:
+        r["vs_one"] = r["median_ms"] / base
+    return {"resolution": res, "rows": rows}
+
+
+def _recorded_rays(scene: mi.Scene) -> list:
+    """The rays of each depth of one render: (origins, directions, max t), captured as the tree goes."""
+    from ..integrators import wavefront
+
+    depths = []
+    trace, next_level = wavefront.Wavefront.trace, wavefront._next_level
+
+    def on_trace(self, scene_, table, lobes, ray, *args, **kwargs):
+        depths.append((mi.Point3f(ray.o), mi.Vector3f(ray.d), mi.Float(ray.maxt)))
+        return trace(self, scene_, table, lobes, ray, *args, **kwargs)
+
+    def on_level(parts, Queue):
+        queue, links = next_level(parts, Queue)
+        if queue is not None:
+            depths.append((mi.Point3f(queue.o), mi.Vector3f(queue.d), dr.full(mi.Float, dr.inf, dr.width(queue.o))))
+        return queue, links
+
+    wavefront.Wavefront.trace, wavefront._next_level = on_trace, on_level
+    try:
+        render(scene, 1, seed=0)
+    finally:
+        wavefront.Wavefront.trace, wavefront._next_level = trace, next_level
+    dr.eval(depths)
+    return depths
+
+
+def own_rays(res: int = 512, repeats: int = 5) -> dict:
+    """The frame against its own rays traced alone (see the module docstring)."""
+    scene = classic_scene((res, res))
+    frame, _ = time_runs(lambda k: render(scene, 1, seed=0), repeats, warmup=2)
+    stats = scene.integrator().stats
+    depths = _recorded_rays(scene)
+    lights = [e for e in scene.emitters() if mi.has_flag(e.flags(), mi.EmitterFlags.DeltaPosition)]
+    light_p = mi.Point3f(mi.traverse(lights[0])["position"]) if lights else None
+
+    def depth_rays(o, d, maxt, lit=None):
+        si = scene.ray_intersect(mi.Ray3f(o, d, maxt, 0.0, mi.Color0f()))
+        blocked = None if lit is None else scene.ray_test(si.spawn_ray_to(light_p), lit)
+        return si, blocked
+
+    # Which hits cast a shadow ray, found before timing: front-facing hits that face the light (what
+    # the frame's classic shading lights; the glass sphere's highlight included).
+    shadowed, count = [], 0
+    for o, d, maxt in depths:
+        si, _ = depth_rays(o, d, maxt)
+        lit = si.is_valid() & (mi.Frame3f.cos_theta(si.wi) > 0)
+        if light_p is not None:
+            lit &= dr.dot(si.sh_frame.n, light_p - si.p) > 0
+        dr.eval(lit)
+        shadowed.append(lit if light_p is not None else None)
+        count += dr.width(o) + (int(dr.count(lit)[0]) if light_p is not None else 0)
+
+    def alone(k):
+        for (o, d, maxt), lit in zip(depths, shadowed, strict=True):
+            si, blocked = depth_rays(o, d, maxt, lit)
+            dr.eval(si.t, si.p, si.n, si.uv, si.shape, blocked)
+        sync()
+
+    timing, _ = time_runs(alone, repeats, warmup=1)
+    return {"resolution": res, "spp": 1, "frame_ms": 1e3 * frame.median, "alone_ms": 1e3 * timing.median,
+            "frame_vs_alone": frame.median / timing.median,
+            "per_ray_vs_alone": (frame.median / stats.rays) / (timing.median / count), "depths": len(depths),
+            "rays_alone": count, "rays_frame": stats.rays}
+
+
+def rays_vs_intersect(points=RATIO_POINTS, repeats: int = 5, limit_repeats: int = 5) -> list[dict]:
+    """Rays/s of whitted against ray_intersect on as many camera rays, in the same run (best runs)."""
+    rows = []
+    for res, spp in points:
+        scene = classic_scene((res, res))
+        lim = limit.measure(scene, spp, limit_repeats)
+        timing, _ = time_runs(lambda k, s=scene, n=spp: render(s, n, seed=0), repeats, warmup=1)
+        rays = scene.integrator().stats.rays
+        rate = rays / timing.best
+        rows.append({"resolution": res, "spp": spp, "rays": rays, "frame_s_best": timing.best,
+                     "frame_s_median": timing.median, "rays_per_s": rate,
+                     "ray_intersect_rays_per_s": lim["ray_intersect"]["rays_per_s"],
+                     "ratio": rate / lim["ray_intersect"]["rays_per_s"]})
+        del scene
+    return rows
+
+
+def measure(sizes=FIT_SIZES, repeats: int = 5, ratio_points=RATIO_POINTS, own_res: int = 512, small_res: int = SMALL,
+            live_counts=LIVE_COUNTS) -> dict:
+    """Every figure of this item (see the module docstring)."""
+    t0 = time.perf_counter()
+    out = {"scene": "classic", "spp": 1, "fit": fit(list(sizes), repeats),
+           "warm_small": warm_small(2 * repeats, small_res),
+           "live_scenes": live_scenes(list(live_counts), repeats, small_res), "own_rays": own_rays(own_res, repeats),
+           "rays_vs_intersect": rays_vs_intersect([tuple(p) for p in ratio_points], repeats, repeats)}
+    out["seconds"] = time.perf_counter() - t0
+    return out
