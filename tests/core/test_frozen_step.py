@@ -25,9 +25,11 @@ def render_both(scene: mi.Scene) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_the_frozen_step_renders_bit_identical_images_at_every_width_it_replays():
-    # Recorded on the first frame's widths, replayed at other sizes (each depth's queue differs too).
-    for res in (12, 20):
-        frozen, plain = render_both(classic_scene((res, res), aovs=AOVS))
+    # Recorded on the first frame's widths, replayed at other sizes (each depth's queue differs too),
+    # with the other scene alive (a virtual call traces the BSDFs of both).
+    scenes = [classic_scene((res, res), aovs=AOVS) for res in (12, 20)]
+    for scene, res in zip(scenes, (12, 20), strict=True):
+        frozen, plain = render_both(scene)
         assert frozen.shape == (res, res, 3 + 9)  # RGB and the AOVs
         assert np.array_equal(frozen, plain)
 

@@ -9,7 +9,8 @@ On the classic scene at 1 spp (the scene's sampler, box filter), warm, medians o
 * ``live_scenes``: the same 64 x 64 frame with 1, 5 and 10 copies of the scene alive in the process;
 * ``own_rays``: the frame against its own rays traced alone: the camera rays and each depth's queue
   through ``ray_intersect`` (every field evaluated), then, from each hit, one shadow segment to
-  the scene's point light through ``ray_test``;
+  the scene's point light through ``ray_test`` (timed with and without those shadow segments: their
+  share of the frame bounds what a light buffer, a cached occluder per light and pixel, could save);
 * ``rays_vs_intersect``: rays per second of the frame against ``ray_intersect`` on as many camera
   rays in the same run (best runs), at 512^2 1 spp and 1024^2 4 spp (the bench's item 1 rays).
 """
@@ -148,17 +149,21 @@ def own_rays(res: int = 512, repeats: int = 5) -> dict:
         shadowed.append(lit if light_p is not None else None)
         count += dr.width(o) + (int(dr.count(lit)[0]) if light_p is not None else 0)
 
-    def alone(k):
+    def alone(k, shadows=True):
         for (o, d, maxt), lit in zip(depths, shadowed, strict=True):
-            si, blocked = depth_rays(o, d, maxt, lit)
+            si, blocked = depth_rays(o, d, maxt, lit if shadows else None)
             dr.eval(si.t, si.p, si.n, si.uv, si.shape, blocked)
         sync()
 
     timing, _ = time_runs(alone, repeats, warmup=1)
+    # What a light buffer (a cached occluder per light and pixel) could save at most: the shadow rays' time.
+    unshadowed, _ = time_runs(lambda k: alone(k, shadows=False), repeats, warmup=1)
     return {"resolution": res, "spp": 1, "frame_ms": 1e3 * frame.median, "alone_ms": 1e3 * timing.median,
             "frame_vs_alone": frame.median / timing.median,
             "per_ray_vs_alone": (frame.median / stats.rays) / (timing.median / count), "depths": len(depths),
-            "rays_alone": count, "rays_frame": stats.rays}
+            "rays_alone": count, "rays_frame": stats.rays,
+            "shadow_ms": 1e3 * max(0.0, timing.median - unshadowed.median),
+            "shadow_share_of_frame": max(0.0, timing.median - unshadowed.median) / frame.median}
 
 
 def rays_vs_intersect(points=RATIO_POINTS, repeats: int = 5, limit_repeats: int = 5) -> list[dict]:

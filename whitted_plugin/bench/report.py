@@ -174,6 +174,8 @@ def table(r: dict) -> str:
         row(f"frame against its own rays alone ({o['resolution']}^2)",
             f"{o['frame_ms']:.1f} ms against {o['alone_ms']:.1f} ms = {o['frame_vs_alone']:.2f}x "
             f"({o['rays_frame']:,} rays cast, {o['rays_alone']:,} replayed; per ray {o['per_ray_vs_alone']:.2f}x)")
+        row("  shadow segments alone (a light buffer saves at most this)",
+            f"{o['shadow_ms']:.1f} ms = {100 * o['shadow_share_of_frame']:.0f} % of the frame")
         for x in f["rays_vs_intersect"]:
             row(f"rays/s at {x['resolution']}^2 {x['spp']} spp (best run)",
                 f"{_m(x['rays_per_s'])} against ray_intersect {_m(x['ray_intersect_rays_per_s'])}: {x['ratio']:.2f}")

@@ -25,6 +25,7 @@ from .random import lens_position, time_position
 
 # trace(positions, ids) -> (radiance, rays cast) for continuous film positions
 TraceFn = Callable[..., tuple]
+LEVEL_GROWTH = 1.0
 
 
 @dataclass
@@ -97,7 +98,7 @@ def render_adaptive(trace: TraceFn, size: tuple[int, int], offset: tuple[int, in
         else:
             samples = [*cells.corners, cells.centre]
             leaf = sum(samples[1:], samples[0]) / 5.0
-            refine = contrast_exceeds(samples, threshold)
+            refine = contrast_exceeds(samples, threshold * LEVEL_GROWTH ** level)
         dr.eval(leaf, refine)
         count = int(dr.count(refine)[0]) if level < max_level else 0
         refined.append(count)
