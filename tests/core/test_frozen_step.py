@@ -82,3 +82,13 @@ def test_shadows_tested_first_equal_every_segment_followed_with_their_ray_counts
     followed = np.array(mi.render(scene, seed=1))
     assert followed[..., :3].max() > 0
     assert np.array_equal(tested_first, followed)  # colour and the rays channel
+
+
+def test_adaptive_is_deterministic_and_deeper_splits_need_more_contrast():
+    scene = classic_scene((24, 24), aa="adaptive")  # the default threshold (0.25, 0.2, 0.4) and max level 3
+    first = np.array(mi.render(scene, seed=2))
+    refined = list(scene.integrator().stats.refined)
+    assert np.array_equal(np.array(mi.render(scene, seed=2)), first)
+    # Contrast (max - min) / (max + min) of non-negative values is at most 1, and the threshold at
+    # level 2 is 3^2 = 9 times the default's: nothing is split there, while levels 0 and 1 split edges.
+    assert refined[0] > 0 and refined[1] > 0 and refined[2] == 0

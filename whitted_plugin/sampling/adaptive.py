@@ -2,9 +2,10 @@
 
 Level 0 traces the pixel corners (a lattice shared by neighbouring pixels) and the pixel centres.
 A cell whose five samples differ by more than the threshold in any channel (contrast
-``(max - min) / (max + min)``, as Rayshade and Mitchell measure it) is split into four; the new
-cells reuse the parent's corners and centre and need four edge midpoints and four centres, all
-traced together in the next level's wavefront. At the deepest level only the centres are traced
+``(max - min) / (max + min)``, as Rayshade and Mitchell measure it; the threshold grows by
+:data:`LEVEL_GROWTH` per level) is split into four; the new cells reuse the parent's corners and
+centre and need four edge midpoints and four centres, all traced together in the next level's
+wavefront. At the deepest level only the centres are traced
 (no test follows). A cell that stops early is worth the mean of its five samples; a cell at the
 deepest level is its centre; a split cell is the mean of its four children. Refined everywhere,
 the pixel is therefore exactly the ``2^max_level x 2^max_level`` grid. The values are summed
@@ -25,7 +26,13 @@ from .random import lens_position, time_position
 
 # trace(positions, ids) -> (radiance, rays cast) for continuous film positions
 TraceFn = Callable[..., tuple]
-LEVEL_GROWTH = 1.0
+# The contrast a cell must show to be split grows by this factor per level: a split at level l refines
+# 4^-l of the pixel, so it buys less error for its samples than the split above it. Measured on the
+# classic scene against a 16 x 16 grid (issue 14, bench item 5), at the default threshold and level:
+# growth 1 traced 51 % of grid 4x4's primary rays at 0.62x its error at 256^2 (33 % at 0.60x at
+# 512^2); growth 3 traces 31 % at 0.94x (22 % at 0.90x). With the default thresholds (times 9 > 1 at
+# level 2) the third split is then never made, and cells of a quarter pixel are worth their five samples.
+LEVEL_GROWTH = 3.0
 
 
 @dataclass
