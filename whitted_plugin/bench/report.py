@@ -40,6 +40,13 @@ def targets(r: dict) -> list[dict]:
                     "value": row["primary_vs_grid"],
                     "shown": f"{100 * row['primary_vs_grid']:.0f} % rays, error x{row['rmse_vs_grid']:.2f}",
                     "met": row["meets_target"]})
+    for more in r["adaptive"].get("more", []):
+        res = more["resolution"][0]
+        for row in more["rows"][1:]:
+            out.append({"target": f"{row['config']} at {res}^2: <= 35 % primary rays of grid 4x4 at <= its error",
+                        "value": row["primary_vs_grid"],
+                        "shown": f"{100 * row['primary_vs_grid']:.0f} % rays, error x{row['rmse_vs_grid']:.2f}",
+                        "met": row["meets_target"]})
     f = r.get("fixed_cost")
     if f:
         for x in f["rays_vs_intersect"]:
@@ -188,6 +195,12 @@ def table(r: dict) -> str:
             f"(target <= {100 * PRIMARY_TARGET:.0f} % at <= error: {_verdict(x['meets_target'])})")
         row(x["config"], f"{x['primary']:,} primary ({x['primary_per_pixel']:.2f}/px), rmse {x['rmse']:.2e}, "
                          f"{x['median_s']:.3f} s" + extra)
+
+    for more in a.get("more", []):
+        for x in more["rows"][1:]:
+            row(f"  {x['config']} at {more['resolution'][0]}^2",
+                f"{x['primary']:,} primary, {100 * x['primary_vs_grid']:.0f} % of grid's, "
+                f"error x{x['rmse_vs_grid']:.2f}")
 
     m = r["memory"]
     head("6. peak memory (fresh process, default budget)")

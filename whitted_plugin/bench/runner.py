@@ -49,6 +49,7 @@ class Config:
     latency_res: int = 512  # the target's 512x512
     latency_spp: int = 4
     adaptive_res: int = 512  # item 5
+    adaptive_more: list[int] = field(default_factory=list)  # item 5 again at these sizes (issue 14: 256, 1024)
     memory: tuple[int, int, int] = memory.FULL  # item 6: width, height, spp
     instancer_counts: list[int] = field(default_factory=list)  # item 7: PointInstancer sizes (flattened)
     instancer_instance_counts: list[int] = field(default_factory=list)  # ... kept as Mitsuba instances
@@ -80,6 +81,7 @@ QUICK = Config("quick", repeats=2, limit_repeats=2, throughput_res=512, throughp
                triangles=[1_000, 10_000, 100_000, 1_000_000], triangle_res=256, triangle_spp=1,
                depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4),
                instancer_counts=[700, 7_000], fixed_sizes=[64, 128, 256], fixed_ratio_points=[(512, 1)])
+FULL = replace(FULL, adaptive_more=[256, 1024])  # the issue's other sizes (1024^2: a 16x16 reference, a minute)
 FULL = replace(FULL, blender_export=True)  # item 9: a Blender process of its own, the full mode only
 FULL = replace(FULL, farm_frames=24)  # item 8 starts two local clusters (about a minute): the full mode only
 FULL = replace(FULL, lens_time_res=128)  # lens and time: minutes of path references, the full mode only
@@ -128,6 +130,8 @@ def run(config: Config, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     r["fixed_cost"] = _step(log, "fixed cost per frame", fixed_cost.measure, c.fixed_sizes, c.repeats,
                             c.fixed_ratio_points, c.fixed_own_res, c.fixed_small_res, c.fixed_live_counts)
     r["adaptive"] = _step(log, "5 adaptive vs grid", adaptive.measure, c.adaptive_res, c.repeats)
+    r["adaptive"]["more"] = [_step(log, f"5 adaptive vs grid at {res}^2", adaptive.measure, res, c.repeats)
+                             for res in c.adaptive_more]
     r["memory"] = _step(log, "6 peak memory", memory.measure, *c.memory)
     r["instancers"] = _step(log, "7 point instancers", instancers.measure, c.instancer_counts, *c.instancer_size,
                             c.instancer_instance_counts)
