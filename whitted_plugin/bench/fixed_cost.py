@@ -70,6 +70,7 @@ def fit(sizes=FIT_SIZES, repeats: int = 5) -> dict:
 
 def warm_small(repeats: int = 9, res: int = SMALL) -> dict:
     """A warm ``res`` x ``res`` frame: median time, kernel launches and their execution time."""
+    gc.collect()  # the scenes of earlier items, held in reference cycles, would count as live scenes
     scene = classic_scene((res, res))
     timing, _ = time_runs(lambda k: render(scene, 1, seed=0), repeats, warmup=2)
     with kernel_log() as ks:
@@ -82,6 +83,7 @@ def live_scenes(counts=LIVE_COUNTS, repeats: int = 7, res: int = SMALL) -> dict:
     """The warm ``res`` x ``res`` frame of one scene while ``count`` copies of it are alive (each rendered once)."""
     rows = []
     alive: list = []
+    gc.collect()
     for count in counts:
         while len(alive) < count:
             scene = classic_scene((res, res))

@@ -147,6 +147,7 @@ class Wavefront:
         self._index_table = None  # (shape identities, the shapes, registry id -> 1 + place): see _shape_table
         self.freeze = True  # replay the recorded step where can_freeze() allows (False: trace every depth)
         self._frozen = None  # the frozen step, made on first use
+        self._inputs = None  # (table, lobes, and the two as the recording takes them): see _frozen_inputs
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
@@ -165,8 +166,7 @@ class Wavefront:
         step = self.step
         if self.can_freeze(table, ray):
             step = self.frozen_step()
-            if not table.count:  # its empty arrays have no JIT variable, which a recording cannot take
-                table = dataclasses.replace(table, emitter=None, stratum=None, side=None)
+            table, lobes = self._frozen_inputs(table, lobes)
         index_table = self._shape_table(scene) if "shape_index" in self.aovs else None
         levels: list[_Level] = []
         first_hit = None
@@ -227,6 +227,18 @@ class Wavefront:
                                      state_fn=lambda *args: ref().frozen_state(*args), limit=FROZEN_LIMIT,
                                      warn_after=FROZEN_LIMIT)
         return self._frozen
+
+    def _frozen_inputs(self, table: LightTable, lobes: SceneLobes):
+        """``table`` and ``lobes`` as the recording takes them, made once per scene: without the lists
+        that the scene's own traversal covers (``lobes.shapes``, ``table.emitters``: walked on every
+        call, they cost more than the rest of a small step), and without a lightless table's empty
+        arrays (no JIT variable, which a recording cannot take)."""
+        if self._inputs is None or self._inputs[0] is not table or self._inputs[1] is not lobes:
+            slim_table = dataclasses.replace(table, emitters=[])
+            if not table.count:
+                slim_table = dataclasses.replace(slim_table, emitter=None, stratum=None, side=None)
+            self._inputs = (table, lobes, slim_table, dataclasses.replace(lobes, shapes=[]))
+        return self._inputs[2], self._inputs[3]
 
     def frozen_state(self, scene, table, lobes, *args) -> list:
         """What keys the step's recordings besides its arguments: the Python values a Python BSDF

@@ -65,6 +65,15 @@ def sample_ids(sampler: mi.Sampler) -> mi.UInt32:
     return a ^ (b << 8)
 
 
+class _Held:
+    """The integrator's per-scene caches, kept out of Dr.Jit's traversal: a frozen function that takes
+    the scene (the wavefront's replayed step) traverses its integrator's attributes on every call, and
+    these dataclasses (every shape, BSDF and emitter again) made each call a millisecond longer."""
+
+    table: LightTable | None = None
+    lobes: SceneLobes | None = None
+
+
 def define() -> type:
     """Define the integrator class for the active Mitsuba variant."""
 
@@ -82,8 +91,7 @@ def define() -> type:
                             c.min_weight)
             lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8), glossy=glossy)
             self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
-            self._table: LightTable | None = None
-            self._lobes: SceneLobes | None = None
+            self._held = _Held()  # the scene's light table and lobes
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
 
@@ -98,23 +106,24 @@ def define() -> type:
             """
             emitters = list(scene.emitters())
             key = (tuple(id(e) for e in emitters), self.config.area_samples, self.config.shading)
-            if self._table is None or self._table.key != key:
-                self._table = build_light_table(emitters, self.config.area_samples, self.config.shading == "physical")
-                self._table.key = key
-            return self._table
+            if self._held.table is None or self._held.table.key != key:
+                self._held.table = build_light_table(emitters, self.config.area_samples,
+                                                     self.config.shading == "physical")
+                self._held.table.key = key
+            return self._held.table
 
         def scene_lobes(self, scene: mi.Scene) -> SceneLobes:
             """The scene's delta lobes and composites, rebuilt when its surfaces change (keyed by the
             shapes and BSDFs, which the result holds). What is approximated is logged once."""
             shapes = list(scene.shapes())
             key = tuple(id(s) for s in shapes) + tuple(id(s.bsdf()) for s in shapes)
-            if self._lobes is None or self._lobes.key != key:
-                self._lobes = scene_lobes(scene)
-                self._lobes.key, self._lobes.shapes = key, shapes
-                for note in self._lobes.notes:
+            if self._held.lobes is None or self._held.lobes.key != key:
+                self._held.lobes = scene_lobes(scene)
+                self._held.lobes.key, self._held.lobes.shapes = key, shapes
+                for note in self._held.lobes.notes:
                     # Instances hide their BSDFs, so that note is a possibility, not a finding: info only.
                     (log.info if "instances" in note else log.warning)("whitted: %s", note)
-            return self._lobes
+            return self._held.lobes
 
         def memory_budget(self, scene: mi.Scene) -> float:
             """The budget the passes are planned with: ``memory_budget``, divided by the glossy rays'
@@ -129,9 +138,9 @@ def define() -> type:
         def approximations(self) -> list[str]:
             """What the last scene rendered needed approximated (names the plugin and what), and what its
             rough lobes got (glossy rays or shadow rays only)."""
-            if self._lobes is None:
+            if self._held.lobes is None:
                 return []
-            return list(self._lobes.notes) + glossy_notes(self._lobes.bsdfs, self.wavefront.lighting.glossy)
+            return list(self._held.lobes.notes) + glossy_notes(self._held.lobes.bsdfs, self.wavefront.lighting.glossy)
 
         @property
         def last_ray_count(self) -> int:
