@@ -92,3 +92,31 @@ def test_adaptive_is_deterministic_and_deeper_splits_need_more_contrast():
     # Contrast (max - min) / (max + min) of non-negative values is at most 1, and the threshold at
     # level 2 is 3^2 = 9 times the default's: nothing is split there, while levels 0 and 1 split edges.
     assert refined[0] > 0 and refined[1] > 0 and refined[2] == 0
+
+
+def test_the_frozen_step_keeps_each_glossy_depth_apart():
+    # Physical shading: the eye rays' and the first bounce's hits spawn glossy rays (glossy_depth 2),
+    # deeper ones do not; each phase is a recording of its own, replayed where it belongs (the
+    # second depth's recording replayed at the third would spawn glossy rays there).
+    T = mi.ScalarTransform4f
+    scene = mi.load_dict({
+        "type": "scene", "integrator": {"type": "whitted", "max_depth": 5, "glossy_depth": 2, "aovs": "rays"},
+        "sensor": {"type": "perspective", "film": {"type": "hdrfilm", "width": 24, "height": 24,
+                                                    "rfilter": {"type": "box"}}},
+        "glass": {"type": "sphere", "center": [0, 0, 4], "bsdf": {"type": "dielectric"}},
+        "ball": {"type": "sphere", "center": [1.2, 0, 5], "bsdf": {"type": "roughconductor", "alpha": 0.2}},
+        "wall": {"type": "rectangle", "to_world": T().translate([0, 0, 8]).rotate([0, 1, 0], 180).scale(5),
+                 "bsdf": {"type": "whitted_bsdf", "diffuse_reflectance": {"type": "checkerboard"},
+                          "transmittance": 0.3}},
+        "light": {"type": "point", "position": [0, 3, 0], "intensity": 10.0},
+        "area": {"type": "rectangle", "to_world": T().translate([0, 3, 4]).rotate([1, 0, 0], 90),
+                 "emitter": {"type": "area", "radiance": 2.0}},
+        "sky": {"type": "constant", "radiance": 0.3},
+    })
+    wavefront = scene.integrator().wavefront
+    out = []
+    for frozen in (True, False):
+        wavefront.freeze = frozen
+        out.append(np.array(mi.render(scene, seed=5, spp=2)))
+    assert out[0][..., :3].max() > 0
+    assert np.array_equal(out[0], out[1])

@@ -240,12 +240,14 @@ class Wavefront:
             self._inputs = (table, lobes, slim_table, dataclasses.replace(lobes, shapes=[]))
         return self._inputs[2], self._inputs[3]
 
-    def frozen_state(self, scene, table, lobes, *args) -> list:
-        """What keys the step's recordings besides its arguments: the Python values a Python BSDF
+    def frozen_state(self, scene, table, lobes, queue, seed, depth, level: int, last: bool, *args) -> list:
+        """What keys the step's recordings besides its arguments: the phase as a string (Dr.Jit turns
+        Python numbers among the arguments into values it may make opaque and replay one recording
+        with, while the Python branches they chose stay baked in), the Python values a Python BSDF
         bakes into its kernels (its ``literals()``; ``params.update()`` changes them without changing
         any array's layout, so a change records anew) and the glossy rays' table of spawning BSDFs."""
         glossy = self.lighting.glossy
-        return [[b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
+        return [f"level {level}, last {last}", [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
