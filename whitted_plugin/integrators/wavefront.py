@@ -128,51 +128,16 @@ class Wavefront:
         first_hit = None
         for depth in range(self.max_depth):
             first = depth == 0
-            # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
-            ray_d = mi.Ray3f(queue.o, queue.d, ray.maxt if first else dr.inf, ray.time if first else 0.0,
-                             ray.wavelengths)
-            si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
-            hit = si.is_valid()
-            bsdf = si.bsdf(ray_d)
-
-            # Emission seen along the ray (area lights on a hit, the environment on escape),
-            # local illumination by shadow rays, and the ambient term.
-            contrib = dr.zeros(mi.Color3f, dr.width(si))
-            shown = not (first and self.hide_emitters)
-            emitted = si.emitter(scene).eval(si) if shown or "emission" in self.aovs else None
-            if shown:
-                contrib += emitted
-            # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
-            c_r = None
-            if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
-                c_r = bsdf.eval_diffuse_reflectance(si, hit)
-            local, shadow_rays = self.lighting.direct(
-                scene, table, lobes, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r, queue, depth)
-            contrib += local
-            if self.has_ambient:
-                contrib += self.ambient * c_r
-            contrib *= queue.beta
-            cast = shadow_rays + 1
-
-            if first:  # alpha, and only the first-hit AOVs that were asked for
-                # Mitsuba's alpha: the environment counts as seen unless emitters are hidden.
-                env = scene.environment() is not None and not self.hide_emitters
-                first_hit = (hit | env,
-                             dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
-                             dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
-                             c_r if "albedo" in self.aovs else None,
-                             dr.select(hit, si.p, 0.0) if "position" in self.aovs else None,
-                             dr.select(hit, mi.Vector3f(si.uv.x, si.uv.y, 1.0), 0.0) if "uv" in self.aovs else None,
-                             dr.select(hit, emitted, 0.0) if "emission" in self.aovs else None,
-                             self._shape_index(scene, si, hit) if "shape_index" in self.aovs else None)
             last = depth + 1 == self.max_depth
-            parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes, depth, seed)
+            contrib, cast, parts, hit_values = self.step(scene, table, lobes, ray, queue, depth, seed, Queue, last)
+            if first:
+                first_hit = hit_values
             dr.eval(contrib, cast, parts, first_hit if first else None)
             queue, links = (None, []) if last else _next_level(parts, Queue)
             levels.append(_Level(contrib, cast, links))
             if progress is not None:
                 progress(1.0 if queue is None else (depth + 1) / self.max_depth)
-            del si, bsdf, parts
+            del parts
             if queue is None:
                 break
 
@@ -188,6 +153,57 @@ class Wavefront:
         valid, t, normal, albedo, position, uv, emission, index = first_hit
         return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays, position=position,
                            uv=uv, emission=emission, shape_index=index)
+
+    def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, queue, depth: int, seed,
+             Queue, last: bool):
+        """One depth of the tree: intersect ``queue``'s rays, light the hits, spawn the children.
+
+        Returns ``(contrib, cast, parts, first_hit)``: each ray's own contribution (weighted by its
+        throughput), the rays it cast, its children as ``(live, Queue)`` pairs (none when ``last``)
+        and, at depth 0, the first-hit values (alpha and the AOVs asked for). ``ray``: the eye rays
+        (their far clip and time). The same code serves the adjoint replay (:mod:`.adjoint`).
+        """
+        first = depth == 0
+        first_hit = None
+        # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
+        ray_d = mi.Ray3f(queue.o, queue.d, ray.maxt if first else dr.inf, ray.time if first else 0.0,
+                         ray.wavelengths)
+        si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
+        hit = si.is_valid()
+        bsdf = si.bsdf(ray_d)
+
+        # Emission seen along the ray (area lights on a hit, the environment on escape),
+        # local illumination by shadow rays, and the ambient term.
+        contrib = dr.zeros(mi.Color3f, dr.width(si))
+        shown = not (first and self.hide_emitters)
+        emitted = si.emitter(scene).eval(si) if shown or "emission" in self.aovs else None
+        if shown:
+            contrib += emitted
+        # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
+        c_r = None
+        if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
+            c_r = bsdf.eval_diffuse_reflectance(si, hit)
+        local, shadow_rays = self.lighting.direct(
+            scene, table, lobes, si, bsdf, queue.slot, seed, dr.opaque(mi.UInt32, depth), hit, c_r, queue, depth)
+        contrib += local
+        if self.has_ambient:
+            contrib += self.ambient * c_r
+        contrib *= queue.beta
+        cast = shadow_rays + 1
+
+        if first:  # alpha, and only the first-hit AOVs that were asked for
+            # Mitsuba's alpha: the environment counts as seen unless emitters are hidden.
+            env = scene.environment() is not None and not self.hide_emitters
+            first_hit = (hit | env,
+                         dr.select(hit, si.t, 0.0) if "depth" in self.aovs else None,
+                         dr.select(hit, si.sh_frame.n, 0.0) if "normal" in self.aovs else None,
+                         c_r if "albedo" in self.aovs else None,
+                         dr.select(hit, si.p, 0.0) if "position" in self.aovs else None,
+                         dr.select(hit, mi.Vector3f(si.uv.x, si.uv.y, 1.0), 0.0) if "uv" in self.aovs else None,
+                         dr.select(hit, emitted, 0.0) if "emission" in self.aovs else None,
+                         self._shape_index(scene, si, hit) if "shape_index" in self.aovs else None)
+        parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes, depth, seed)
+        return contrib, cast, parts, first_hit
 
     def _shape_index(self, scene: mi.Scene, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Float:
         """1 + the place in ``scene.shapes()`` of the shape hit (of its instance, for a shape in a

@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import settings
 from ..sampling import FrameStats, pattern_for
+from .adjoint import Replay, TreeOp, attached
 from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
@@ -86,6 +87,7 @@ def define() -> type:
             self._lobes: SceneLobes | None = None
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
+            self.replay = Replay(self.wavefront)  # the derivatives (render_forward, render_backward)
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
@@ -168,6 +170,44 @@ def define() -> type:
                 if evaluate:
                     dr.eval(image)
                 return image
+
+        def render_forward(self, scene, params=None, sensor=0, seed=0, spp=0):
+            """The image's tangent from the tangents set on ``params`` (Mitsuba's ``render_forward``)."""
+            with dr.resume_grad():
+                image = self._attached_frame(scene, params, sensor, seed, spp)
+                dr.forward_to(image)
+                return dr.grad(image)
+
+        def render_backward(self, scene, params, grad_in, sensor=0, seed=0, spp=0):
+            """Accumulate the image adjoint ``grad_in`` into ``params``' gradients (Mitsuba's ``render_backward``)."""
+            with dr.resume_grad():
+                image = self._attached_frame(scene, params, sensor, seed, spp)
+                dr.set_grad(image, grad_in)
+                dr.enqueue(dr.ADMode.Backward, image)
+                dr.traverse(dr.ADMode.Backward)
+
+        def _attached_frame(self, scene, params, sensor, seed, spp):
+            """The frame, rendered as ``render()`` does, with each batch's radiance attached to the
+            parameters that have derivatives enabled by a :class:`~.adjoint.TreeOp` (the replay)."""
+            if self.motion is not None:
+                raise ValueError("whitted: derivatives of a scene that moves during the shutter are not supported")
+            if isinstance(sensor, int):
+                sensor = scene.sensors()[sensor]
+            seed = seed_value(seed)
+            spp = int(spp) or sensor.sampler().sample_count()
+            inputs = attached(params if params is not None else mi.traverse(scene))
+            table, lobes = self.light_table(scene), self.scene_lobes(scene)
+            self.stats = FrameStats()
+
+            def trace(rays, ids, on_depth):
+                ray = mi.Ray3f(rays)
+                with dr.suspend_grad():
+                    result = self.trace(scene, ray, seed, ids, on_depth)
+                result.L = dr.custom(TreeOp, self.replay, (scene, table, lobes, ray, ids, seed), result.L, inputs)
+                return result
+
+            return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp, self.memory_budget(scene),
+                                None, True, self.stats)
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             """One tree per lane, its random numbers keyed by the sampler (so a new sampler seed is a

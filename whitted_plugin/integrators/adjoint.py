@@ -1,0 +1,161 @@
+"""Derivatives of the ray tree: forward and reverse mode by replaying it one depth at a time.
+
+A tree's radiance is the sum over its rays of ``β_n ⊙ c_n`` (throughput times the ray's own
+emission, shadow-ray lighting and ambient term), and each child's ray ``(o, d, β, ...)`` is a
+function of its parent's ray and of the scene. So the tree is a chain of per-depth steps
+``queue_{k+1}, contrib_k = step_k(queue_k, θ)`` (:meth:`.wavefront.Wavefront.step`, the primal's own
+code), and the derivative is the chain rule over that chain:
+
+- reverse mode walks it deepest first. Depth ``k`` is re-run from its stored queue with derivatives
+  tracked on the queue's floats (origin, direction, throughput, the glossy pdf and parent position)
+  and the scene parameters, and ``δL · contrib_k + Σ δqueue_{k+1} · children_k`` is differentiated
+  once: the scene parameters accumulate their share, and the queue's own gradients are the
+  adjoint ``δqueue_k`` that depth ``k - 1`` needs. Only one depth's AD graph exists at a time; what
+  is held for the whole tree is the primal queues (plain arrays, about the size of the primal's
+  own per-depth records), never a graph over the tree.
+- forward mode walks it top down, carrying the queue's tangents from depth to depth.
+
+Directions are differentiated too: a change of ``eta`` moves the refracted ray, hence its hit
+point, its lighting and its whole subtree. Visibility is not: a shadow ray's blocked/free answer,
+which surface a ray hits and the compaction masks are constants of the replay (Mitsuba's ``prb``
+treats them alike), so the moving edges of silhouettes and shadows carry no derivative
+(``docs/differentiable.md`` measures the bias).
+
+:class:`TreeOp` attaches a batch's radiance to the scene parameters as one ``dr.CustomOp``, so the
+film, the sampling patterns and anything after the render are plain Dr.Jit AD on top of it.
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+from .wavefront import Wavefront, _next_level, _queue_type
+
+# The queue's differentiable fields (the slot only keys random numbers).
+FIELDS = ("o", "d", "beta", "pdf", "ref")
+
+
+def _dot(a, b) -> mi.Float:
+    """Per-lane dot product of two 3-vectors (colours included)."""
+    return a.x * b.x + a.y * b.y + a.z * b.z if dr.size_v(a) == 3 else a * b
+
+
+def _leaf_queue(Queue, queue):
+    """A copy of ``queue`` whose float fields are fresh AD leaves."""
+    q = Queue(dr.detach(queue.o), dr.detach(queue.d), dr.detach(queue.beta), queue.slot, dr.detach(queue.pdf),
+              dr.detach(queue.ref))
+    for f in FIELDS:
+        dr.enable_grad(getattr(q, f))
+    return q
+
+
+class Replay:
+    """Forward- and reverse-mode derivatives of a :class:`~.wavefront.Wavefront`'s trees."""
+
+    def __init__(self, wavefront: Wavefront):
+        self.wavefront = wavefront
+        self.peak_lanes = 0  # the most rays held by the last replay's queues (all depths together)
+
+    def _levels(self, scene, table, lobes, ray, ids, seed):
+        """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
+        child links (only what the children need is computed: the lighting is never evaluated)."""
+        wf = self.wavefront
+        Queue = _queue_type(mi.variant())
+        n = dr.width(ray)
+        slot = dr.arange(mi.UInt32, n) if ids is None else mi.UInt32(ids)
+        queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
+        root = dr.arange(mi.UInt32, n)
+        levels = []
+        with dr.suspend_grad():
+            for depth in range(wf.max_depth):
+                last = depth + 1 == wf.max_depth
+                _, _, parts, _ = wf.step(scene, table, lobes, ray, queue, depth, seed, Queue, last)
+                child, links = (None, []) if last else _next_level(parts, Queue)
+                levels.append((queue, root, links))
+                if child is None:
+                    break
+                nxt = dr.empty(mi.UInt32, dr.width(child))
+                for pos, live in links:
+                    dr.scatter(nxt, root, pos, live)
+                dr.eval(nxt)
+                queue, root = child, nxt
+        self.peak_lanes = sum(dr.width(q.o) for q, _, _ in levels)
+        return Queue, levels
+
+    def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f) -> None:
+        """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients."""
+        seed = dr.opaque(mi.UInt32, seed)
+        ray = dr.detach(ray)
+        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
+        adjoint = None  # δqueue of the depth below
+        for depth in reversed(range(len(levels))):
+            queue, root, links = levels[depth]
+            deepest = depth + 1 == len(levels)  # its children are all dead (or it is the last depth)
+            with dr.resume_grad():
+                q = _leaf_queue(Queue, queue)
+                contrib, _, parts, _ = self.wavefront.step(scene, table, lobes, ray, q, depth, seed, Queue, deepest)
+                objective = _dot(contrib, dr.gather(mi.Color3f, dL, root))
+                if adjoint is not None:
+                    for (live, child), (pos, _) in zip(parts, links, strict=True):
+                        for f in FIELDS:
+                            value = getattr(child, f)
+                            objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
+                if dr.grad_enabled(objective):
+                    dr.backward(objective)
+                adjoint = {f: dr.grad(getattr(q, f)) for f in FIELDS}
+                dr.eval(adjoint)
+            levels[depth] = None  # this depth's queue is no longer needed
+
+    def forward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed) -> mi.Color3f:
+        """The tangent of each tree's radiance, from the tangents set on the scene parameters."""
+        seed = dr.opaque(mi.UInt32, seed)
+        ray = dr.detach(ray)
+        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
+        dL = dr.zeros(mi.Color3f, dr.width(ray))
+        tangent = None  # the tangents of this depth's queue
+        flags = dr.ADFlag.ClearEdges | dr.ADFlag.ClearInterior  # keep the parameters' tangents
+        for depth, (queue, root, links) in enumerate(levels):
+            deepest = depth + 1 == len(levels)
+            with dr.resume_grad():
+                q = _leaf_queue(Queue, queue)
+                if tangent is not None:
+                    for f in FIELDS:
+                        dr.set_grad(getattr(q, f), tangent[f])
+                contrib, _, parts, _ = self.wavefront.step(scene, table, lobes, ray, q, depth, seed, Queue, deepest)
+                outputs = [contrib] + [getattr(child, f) for _, child in parts for f in FIELDS]
+                dr.forward_to(*outputs, flags=flags)
+                dr.scatter_add(dL, dr.grad(contrib), root)
+                if not deepest:
+                    width = dr.width(levels[depth + 1][0].o)
+                    tangent = {}
+                    for f in FIELDS:
+                        t = dr.zeros(type(getattr(queue, f)), width)
+                        for (live, child), (pos, _) in zip(parts, links, strict=True):
+                            dr.scatter(t, dr.grad(getattr(child, f)), pos, live)
+                        tangent[f] = t
+                dr.eval(dL, tangent)
+        return dL
+
+
+class TreeOp(dr.CustomOp):
+    """A batch's radiance as a function of the scene parameters (``params``: the attached ones)."""
+
+    def eval(self, replay: Replay, trace_args: tuple, L: mi.Color3f, params: dict):
+        self.replay, self.trace_args = replay, trace_args
+        return mi.Color3f(L)
+
+    def forward(self):
+        self.set_grad_out(self.replay.forward(*self.trace_args))
+
+    def backward(self):
+        self.replay.backward(*self.trace_args, self.grad_out())
+
+    def name(self):
+        return "WhittedTree"
+
+
+def attached(params) -> dict:
+    """The parameters of ``params`` (``mi.SceneParameters`` or a dict) with derivatives enabled."""
+    items = params.items() if params is not None else ()
+    return {k: v for k, v in items if dr.is_diff_v(v) and dr.grad_enabled(v)}
