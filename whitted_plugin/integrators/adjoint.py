@@ -34,6 +34,10 @@ from .wavefront import Wavefront, _next_level, _queue_type
 
 # The queue's differentiable fields (the slot only keys random numbers).
 FIELDS = ("o", "d", "beta", "pdf", "ref")
+# Each depth's traversal must leave the graph's edges in place: some lead from the parameters to values
+# the scene keeps between depths (a bitmap's texture is an AD function of its ``data``), and the next
+# depth's derivatives pass through them again. (The depth's own graph goes when its arrays do.)
+KEEP_EDGES = dr.ADFlag.ClearVertices
 
 
 def _dot(a, b) -> mi.Float:
@@ -102,7 +106,7 @@ class Replay:
                             value = getattr(child, f)
                             objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
                 if dr.grad_enabled(objective):
-                    dr.backward(objective)
+                    dr.backward(objective, flags=KEEP_EDGES)
                 adjoint = {f: dr.grad(getattr(q, f)) for f in FIELDS}
                 dr.eval(adjoint)
             levels[depth] = None  # this depth's queue is no longer needed
@@ -114,7 +118,6 @@ class Replay:
         Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
         dL = dr.zeros(mi.Color3f, dr.width(ray))
         tangent = None  # the tangents of this depth's queue
-        flags = dr.ADFlag.ClearEdges | dr.ADFlag.ClearInterior  # keep the parameters' tangents
         for depth, (queue, root, links) in enumerate(levels):
             deepest = depth + 1 == len(levels)
             with dr.resume_grad():
@@ -124,7 +127,7 @@ class Replay:
                         dr.set_grad(getattr(q, f), tangent[f])
                 contrib, _, parts, _ = self.wavefront.step(scene, table, lobes, ray, q, depth, seed, Queue, deepest)
                 outputs = [contrib] + [getattr(child, f) for _, child in parts for f in FIELDS]
-                dr.forward_to(*outputs, flags=flags)
+                dr.forward_to(*outputs, flags=dr.ADFlag.ClearInterior)  # keeps the parameters' tangents
                 dr.scatter_add(dL, dr.grad(contrib), root)
                 if not deepest:
                     width = dr.width(levels[depth + 1][0].o)

@@ -129,6 +129,9 @@ class Lighting:
             # Where the shadow ray is blocked the light adds nothing, even from an infinite emitter (0 x inf).
             return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
 
+        # Under the adjoint replay (:mod:`.adjoint`) the loops run evaluated: Dr.Jit 1.5 cannot take
+        # reverse-mode derivatives of a symbolic loop through the arrays it captures (the hits).
+        tracked = dr.grad_enabled(si.p)
         if len(table.groups) <= INLINE_LIGHTS:
             # Few lights: each one's code inline, called directly (no virtual call).
             for emitter, first, side in table.groups:
@@ -140,7 +143,7 @@ class Lighting:
                     (j, L, rays), lambda j, L, rays, n=side * side: j < n,
                     lambda j, L, rays, e=emitter, f=first, s=side: (j + 1, *light(e, j + f, j, mi.UInt32(s), L, rays)),
                     labels=("j", "L", "rays"), label="whitted_area_light",
-                    mode="evaluated" if emitter.class_name() in EAGER_EMITTERS else None)
+                    mode="evaluated" if emitter.class_name() in EAGER_EMITTERS or tracked else None)
             return L, rays
 
         emitters = scene.emitters_dr()
@@ -154,7 +157,7 @@ class Lighting:
         eager = any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups)
         _, L, rays = dr.while_loop((mi.UInt32(0), L, rays), lambda k, L, rays: k < table.count, body,
                                    labels=("k", "L", "rays"), label="whitted_lights",
-                                   mode="evaluated" if eager else None)
+                                   mode="evaluated" if eager or tracked else None)
         return L, rays
 
     def visibility(self, scene, lobes, si, ds, active):
@@ -199,5 +202,6 @@ class Lighting:
             return ray, T, rays, segment, active
 
         _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, mi.Bool(active)), cond, body,
-                                         label="whitted_transmissive_shadow")
+                                         label="whitted_transmissive_shadow",
+                                         mode="evaluated" if dr.grad_enabled(ray) else None)
         return dr.select(active, T, 0.0), rays
