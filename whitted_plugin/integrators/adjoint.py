@@ -120,7 +120,9 @@ class Replay:
         tangent = None  # the tangents of this depth's queue
         for depth, (queue, root, links) in enumerate(levels):
             deepest = depth + 1 == len(levels)
-            with dr.resume_grad():
+            # Evaluated calls: Dr.Jit 1.5 cannot forward-propagate into a symbolic call through the
+            # BSDFs' own arrays (their parameters), which the call captures from outside.
+            with dr.resume_grad(), dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, False):
                 q = _leaf_queue(Queue, queue)
                 if tangent is not None:
                     for f in FIELDS:
@@ -149,7 +151,8 @@ class TreeOp(dr.CustomOp):
         return mi.Color3f(L)
 
     def forward(self):
-        self.set_grad_out(self.replay.forward(*self.trace_args))
+        raise RuntimeError("whitted: forward-mode derivatives go through the integrator's render_forward "
+                           "(mi.render's forward mode calls it)")
 
     def backward(self):
         self.replay.backward(*self.trace_args, self.grad_out())

@@ -173,9 +173,22 @@ def define() -> type:
 
         def render_forward(self, scene, params=None, sensor=0, seed=0, spp=0):
             """The image's tangent from the tangents set on ``params`` (Mitsuba's ``render_forward``)."""
+            leaves = []
+
+            def attach(L, trace_args):
+                # Each batch's tangent δL, computed now (a CustomOp's forward runs inside an isolated AD
+                # scope that the parameters' edges lie outside of), rides on a zero-valued leaf.
+                dL = self.replay.forward(*trace_args)
+                leaf = dr.zeros(mi.Color3f, dr.width(L))
+                dr.enable_grad(leaf)
+                dr.set_grad(leaf, dL)
+                leaves.append(leaf)
+                return L + leaf
+
             with dr.resume_grad():
-                image = self._attached_frame(scene, params, sensor, seed, spp)
-                dr.forward_to(image)
+                image = self._attached_frame(scene, params, sensor, seed, spp, attach)
+                dr.enqueue(dr.ADMode.Forward, leaves)
+                dr.traverse(dr.ADMode.Forward)
                 return dr.grad(image)
 
         def render_backward(self, scene, params, grad_in, sensor=0, seed=0, spp=0):
@@ -186,9 +199,10 @@ def define() -> type:
                 dr.enqueue(dr.ADMode.Backward, image)
                 dr.traverse(dr.ADMode.Backward)
 
-        def _attached_frame(self, scene, params, sensor, seed, spp):
+        def _attached_frame(self, scene, params, sensor, seed, spp, attach=None):
             """The frame, rendered as ``render()`` does, with each batch's radiance attached to the
-            parameters that have derivatives enabled by a :class:`~.adjoint.TreeOp` (the replay)."""
+            parameters that have derivatives enabled by a :class:`~.adjoint.TreeOp` (the replay), or
+            by ``attach(L, trace_args)``."""
             if self.motion is not None:
                 raise ValueError("whitted: derivatives of a scene that moves during the shutter are not supported")
             if isinstance(sensor, int):
@@ -203,7 +217,11 @@ def define() -> type:
                 ray = mi.Ray3f(rays)
                 with dr.suspend_grad():
                     result = self.trace(scene, ray, seed, ids, on_depth)
-                result.L = dr.custom(TreeOp, self.replay, (scene, table, lobes, ray, ids, seed), result.L, inputs)
+                trace_args = (scene, table, lobes, ray, ids, seed)
+                if attach is not None:
+                    result.L = attach(result.L, trace_args)
+                else:
+                    result.L = dr.custom(TreeOp, self.replay, trace_args, result.L, inputs)
                 return result
 
             return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp, self.memory_budget(scene),
