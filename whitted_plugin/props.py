@@ -7,13 +7,22 @@ kept instead as a Dr.Jit array member (``mi.Color3f`` or ``mi.Float`` of width 1
 
 Evaluation uses the Python copy as a literal (the kernel is exactly the one a plain constant gives:
 Dr.Jit folds it and ``dr.power`` with an integral literal exponent multiplies) unless the member
-has gradients enabled; then it uses the member itself, so derivatives reach it.
+has gradients enabled (even inside ``dr.suspend_grad()``: see ``_tracked``); then it uses the member
+itself, so derivatives reach it.
 """
 
 from __future__ import annotations
 
 import drjit as dr
 import mitsuba as mi
+
+
+def _tracked(value) -> bool:
+    """Whether derivatives were enabled on the member ``value``, even inside ``dr.suspend_grad()`` (where
+    ``dr.grad_enabled`` says no, but the member keeps its AD index). A tracked member is used as a
+    variable in the primal too, so that an optimisation step's new value does not recompile the kernels."""
+    parts = (value.x, value.y, value.z) if isinstance(value, mi.Color3f) else (value,)
+    return any(p.index_ad != 0 for p in parts)
 
 
 def _rgb(value, name: str) -> list[float]:
@@ -48,7 +57,7 @@ class Param:
     def eval(self, si: mi.SurfaceInteraction3f, active=True) -> mi.Color3f:
         if self.texture is not None:
             return mi.Color3f(self.texture.eval(si, active))
-        if dr.grad_enabled(self.value):
+        if _tracked(self.value):
             return mi.Color3f(self.value)
         return mi.Color3f(*self.constant)
 
@@ -98,7 +107,7 @@ class ScalarParam:
 
     def eval(self):
         """The value: a Python float (a literal in the kernel) unless gradients are enabled on it."""
-        return mi.Float(self.value) if dr.grad_enabled(self.value) else self.constant
+        return mi.Float(self.value) if _tracked(self.value) else self.constant
 
     def grad_enabled(self) -> bool:
         return dr.grad_enabled(self.value)

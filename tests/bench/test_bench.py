@@ -22,7 +22,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 SIZES = dict(mode="test", repeats=1, limit_repeats=1, throughput_res=64, throughput_spp=1,
              path_res=48, path_spps=[1, 16, 256], resolutions=[32, 64], resolution_spp=1,
              triangles=[1_000, 4_000], triangle_res=32, triangle_spp=1, depths=[1, 2], depth_res=32, depth_spp=1,
-             latency_res=32, latency_spp=1, adaptive_res=32, memory=(64, 48, 1))
+             latency_res=32, latency_spp=1, adaptive_res=32, memory=(64, 48, 1), gradient_res=32,
+             gradient_memory=(32, 32, 1))
 WARM_RUNS = 1  # fresh processes on the filled kernel cache (the bench's default is 3)
 BENCH = f"""
 import dataclasses, functools, sys
@@ -66,7 +67,7 @@ def test_table_has_every_item_and_every_verdict(quick):
         assert heading in r.stdout, heading
     # the section's lines, up to the blank line before "figures written to"
     lines = r.stdout.split("\n== targets\n", 1)[1].split("\n\n", 1)[0].splitlines()
-    assert len(lines) == len(j["targets"]) == 9
+    assert len(lines) == len(j["targets"]) == 10  # the derivatives target included
     for line, t in zip(lines, j["targets"], strict=True):
         # "<target>  <shown>: met" with the JSON's verdict, not "met" somewhere in "NOT met"
         assert line.startswith(t["target"]) and line.endswith(f"  {t['shown']}: {VERDICT[t['met']]}"), (line, t)
@@ -211,7 +212,7 @@ def test_targets_are_judged_by_their_numbers(quick):
     """Each verdict recomputed from the figures it names, with the thresholds the names state."""
     _, j, _ = quick
     targets = {t["target"]: t for t in j["targets"]}
-    assert len(targets) == len(j["targets"]) == 9
+    assert len(targets) == len(j["targets"]) == 10
 
     def judged(name: str, value, met) -> None:
         t = targets.pop(name)
@@ -252,6 +253,10 @@ def test_targets_are_judged_by_their_numbers(quick):
     for w in j["vs_path"]["whitted"]:
         ratio = w["equal_time"]["path_rmse"] / w["rmse"]
         judged(f"equal-time error >= 20x lower than path (whitted {w['config']})", ratio, ratio >= 20.0)
+
+    g = j["gradients"]
+    ratio = g["classic"]["backward_s"] / g["classic"]["forward_s"]
+    judged(f"backward <= 3x forward (classic scene, max_depth 8, {g['res']}x{g['res']})", ratio, ratio <= 3.0)
     assert not targets, f"targets nobody checked: {list(targets)}"
 
 
@@ -268,3 +273,14 @@ def test_unwritable_json_is_a_usage_error(tmp_path):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("whitted: error:") and "does not exist" in lines[0]
+
+
+def test_gradients_item_times_backward_against_forward_and_prb(quick):
+    _, data, _ = quick
+    g = data["gradients"]
+    for case in (g["classic"], g["cornell_box"]["whitted"], g["cornell_box"]["prb"]):
+        assert positive(case["forward_s"]) and positive(case["backward_s"])
+        assert case["ratio"] == pytest.approx(case["backward_s"] / case["forward_s"])
+    assert g["memory"]["backward"]["mode"] == "backward" and positive(g["memory"]["backward"]["peak_rss_mib"])
+    assert g["memory"]["backward"]["replay_rays"] >= 32 * 32  # every eye ray's queue entry, at least
+    assert g["meets_target"] == (g["classic"]["ratio"] <= g["target_ratio"])

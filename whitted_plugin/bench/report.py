@@ -42,6 +42,16 @@ def targets(r: dict) -> list[dict]:
         ratio = row["equal_time"]["error_ratio"]
         out.append({"target": f"equal-time error >= 20x lower than path (whitted {row['config']})", "value": ratio,
                     "shown": f"{ratio:.1f}x", "met": ratio >= EQUAL_TIME_TARGET})
+    g = r.get("gradients")
+    if g is not None:
+        c = g["classic"]
+        out.append({"target": f"backward <= {g['target_ratio']:.0f}x forward (classic scene, max_depth 8, "
+                              f"{g['res']}x{g['res']})", "value": c["ratio"],
+                    "shown": f"x{c['ratio']:.1f} ({c['backward_s']:.2f} s / {c['forward_s']:.2f} s); Cornell box "
+                             f"x{g['cornell_box']['whitted']['ratio']:.1f}, backward "
+                             f"x{g['cornell_box']['whitted_backward_over_prb_backward']:.1f} prb's; peak memory "
+                             f"backward x{g['memory']['backward_over_forward']:.2f} forward",
+                    "met": g["meets_target"]})
     return out
 
 

@@ -9,7 +9,20 @@ from pathlib import Path
 
 import mitsuba as mi
 
-from . import adaptive, blender_export, farm, glossy, instancers, lens_time, limit, memory, scaling, throughput, vs_path
+from . import (
+    adaptive,
+    blender_export,
+    farm,
+    glossy,
+    gradients,
+    instancers,
+    lens_time,
+    limit,
+    memory,
+    scaling,
+    throughput,
+    vs_path,
+)
 from .common import classic_scene, machine, versions
 from .report import table, targets
 
@@ -48,6 +61,8 @@ class Config:
     lens_time_spps: list[int] = field(default_factory=lambda: [1, 4, 16, 64, 256])
     glossy_res: tuple[int, int] = (0, 0)  # glossy rays: cost against error, and against path (0: not run)
     glossy_ref_spp: int = 4096
+    gradient_res: int = 256  # derivatives: backward against forward and prb (square, 1 spp)
+    gradient_memory: tuple[int, int, int] = gradients.FULL  # ... and the backward's peak memory (max_depth 8)
 
 
 FULL = Config("full", repeats=5, limit_repeats=7, throughput_res=1024, throughput_spp=4,
@@ -61,7 +76,7 @@ QUICK = Config("quick", repeats=2, limit_repeats=2, throughput_res=512, throughp
                resolutions=[256, 512, 1024, 2048], resolution_spp=1,
                triangles=[1_000, 10_000, 100_000, 1_000_000], triangle_res=256, triangle_spp=1,
                depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4),
-               instancer_counts=[700, 7_000])
+               instancer_counts=[700, 7_000], gradient_res=128, gradient_memory=(256, 256, 1))
 FULL = replace(FULL, blender_export=True)  # item 9: a Blender process of its own, the full mode only
 FULL = replace(FULL, farm_frames=24)  # item 8 starts two local clusters (about a minute): the full mode only
 FULL = replace(FULL, lens_time_res=128)  # lens and time: minutes of path references, the full mode only
@@ -121,6 +136,7 @@ def run(config: Config, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     if c.glossy_res[0]:
         r["glossy"] = _step(log, "glossy rays", glossy.measure, c.glossy_res, c.glossy_ref_spp, c.repeats,
                             [4, 16, 64], log)
+    r["gradients"] = _step(log, "derivatives", gradients.measure, c.gradient_res, 1, c.repeats, c.gradient_memory)
     r["seconds"] = time.perf_counter() - t0
     r["targets"] = targets(r)
     return r

@@ -3,7 +3,9 @@
 * ``first-render``: import, load the classic scene, then time one render per ``--seeds`` entry,
   with the kernel history of each (the caller points ``DRJIT_CACHE_DIR`` at an empty folder for a cold start);
 * ``memory``: one render of the classic scene; the process's own peak resident set
-  (``VmHWM``) and the resident set after each pass.
+  (``VmHWM``) and the resident set after each pass;
+* ``gradient-memory``: the classic scene at max_depth 8 rendered once forward or once backward
+  (``--mode``); the peak resident set (:mod:`.gradients`).
 
 The result is one JSON object on the last line of stdout. :func:`run_worker` starts it.
 """
@@ -90,9 +92,40 @@ def memory(args: argparse.Namespace) -> dict:
             "rss_trace_mib": trace[:: max(1, len(trace) // 64)]}
 
 
+def gradient_memory(args: argparse.Namespace) -> dict:
+    """The classic scene at max_depth 8, rendered once forward or once backward (``args.mode``), with
+    every BSDF parameter differentiated; the process's peak resident set."""
+    import drjit as dr
+    import mitsuba as mi
+
+    import whitted_plugin
+
+    whitted_plugin.set_variant(args.variant)
+    from ..integrators.adjoint import attached
+    from .common import classic_scene
+    from .gradients import CLASSIC_KEYS, differentiated
+
+    scene = classic_scene((args.width, args.height), max_depth=8)
+    params = differentiated(scene, CLASSIC_KEYS)
+    integrator, sensor = scene.integrator(), scene.sensors()[0]
+    before = _status_mib("VmHWM")
+    t0 = time.perf_counter()
+    if args.mode == "forward":
+        dr.eval(integrator.render(scene, sensor, seed=0, spp=args.spp))
+    else:
+        grad_in = dr.full(mi.TensorXf, 1.0, (args.height, args.width, 3))
+        integrator.render_backward(scene, params, grad_in, sensor, seed=0, spp=args.spp)
+        dr.eval([dr.grad(v) for v in attached(params).values()])
+    dr.sync_thread()
+    return {"mode": args.mode, "width": args.width, "height": args.height, "spp": args.spp,
+            "seconds": time.perf_counter() - t0, "peak_rss_mib": _status_mib("VmHWM"),
+            "rss_before_render_mib": before, "replay_rays": integrator.replay.peak_lanes}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m whitted_plugin.bench.worker")
-    parser.add_argument("kind", choices=("first-render", "memory"))
+    parser.add_argument("kind", choices=("first-render", "memory", "gradient-memory"))
+    parser.add_argument("--mode", choices=("forward", "backward"), default="forward")
     parser.add_argument("--variant", default=None)
     parser.add_argument("--resolution", type=int, default=512)
     parser.add_argument("--width", type=int, default=3840)
@@ -101,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-depth", type=int, default=8)
     parser.add_argument("--seeds", default="0,0", help="one render per seed, in this order")
     args = parser.parse_args(argv)
-    result = first_render(args) if args.kind == "first-render" else memory(args)
+    kinds = {"first-render": first_render, "memory": memory, "gradient-memory": gradient_memory}
+    result = kinds[args.kind](args)
     print(json.dumps(result))
     return 0
 

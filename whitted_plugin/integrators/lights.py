@@ -129,21 +129,24 @@ class Lighting:
             # Where the shadow ray is blocked the light adds nothing, even from an infinite emitter (0 x inf).
             return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
 
-        # Under the adjoint replay (:mod:`.adjoint`) the loops run evaluated: Dr.Jit 1.5 cannot take
-        # reverse-mode derivatives of a symbolic loop through the arrays it captures (the hits).
+        # Under the adjoint replay (:mod:`.adjoint`) no loop is symbolic: Dr.Jit 1.5 cannot take
+        # reverse-mode derivatives of a symbolic loop through the arrays it captures (the hits). An
+        # area light's strata are unrolled (measured: 3x faster backward than an evaluated loop on
+        # the Cornell box), the loop over many lights and the transmissive shadow rays run evaluated.
         tracked = dr.grad_enabled(si.p)
         if len(table.groups) <= INLINE_LIGHTS:
             # Few lights: each one's code inline, called directly (no virtual call).
             for emitter, first, side in table.groups:
-                if side == 1:
-                    L, rays = light(emitter, mi.UInt32(first), mi.UInt32(0), mi.UInt32(1), L, rays)
+                if side == 1 or tracked:  # (under the replay: the strata unrolled, one kernel, plain AD)
+                    for j in range(side * side):
+                        L, rays = light(emitter, mi.UInt32(first + j), mi.UInt32(j), mi.UInt32(side), L, rays)
                     continue
                 j = mi.UInt32(0)
                 j, L, rays = dr.while_loop(
                     (j, L, rays), lambda j, L, rays, n=side * side: j < n,
                     lambda j, L, rays, e=emitter, f=first, s=side: (j + 1, *light(e, j + f, j, mi.UInt32(s), L, rays)),
                     labels=("j", "L", "rays"), label="whitted_area_light",
-                    mode="evaluated" if emitter.class_name() in EAGER_EMITTERS or tracked else None)
+                    mode="evaluated" if emitter.class_name() in EAGER_EMITTERS else None)
             return L, rays
 
         emitters = scene.emitters_dr()
