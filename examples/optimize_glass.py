@@ -1,7 +1,7 @@
 """Inverse rendering with the ``whitted`` integrator: recover a glass sphere's index of refraction and
 colour and a point light's intensity from a target image, with Mitsuba's Adam optimizer.
 
-    PYTHONPATH=. .venv/bin/python examples/optimize_glass.py [--res 64] [--iterations 80]
+    PYTHONPATH=. .venv/bin/python examples/optimize_glass.py [--res 64] [--iterations 100]
 
 The target is rendered with the true values; the optimisation starts from wrong ones and follows
 ``mi.render(scene, params)``'s derivatives (the adjoint replay of the ray tree, through the
@@ -44,11 +44,14 @@ def _value(v) -> list[float]:
     return [float(x) for x in dr.ravel(v).numpy()]
 
 
-# Adam's steps are about its learning rate in size: each value gets one in proportion to its scale.
+# Adam's steps are about its learning rate in size: each value gets one in proportion to its scale,
+# decayed by DECAY a step so that the values settle instead of circling the optimum.
 RATES = {"glass.bsdf.eta": 0.01, "glass.bsdf.transmittance": 0.02, "light.intensity.value": 0.2}
+DECAY = 0.98
+BETA_1 = 0.9  # Adam's default
 
 
-def optimize(res: int = 64, iterations: int = 80, log=print) -> dict:
+def optimize(res: int = 64, iterations: int = 100, log=print) -> dict:
     """Run the optimisation; returns the losses, the recovered values and their relative errors."""
     sc = scene(res)
     params = mi.traverse(sc)
@@ -56,7 +59,7 @@ def optimize(res: int = 64, iterations: int = 80, log=print) -> dict:
     for key, value in START.items():
         params[key] = mi.Float(value) if isinstance(value, float) else mi.Color3f(*value)
     params.update()
-    opt = mi.ad.Adam(lr=0.01)
+    opt = mi.ad.Adam(lr=0.01, beta_1=BETA_1)
     for key in START:
         opt[key] = params[key]
     opt.set_learning_rate(RATES)
@@ -67,6 +70,7 @@ def optimize(res: int = 64, iterations: int = 80, log=print) -> dict:
         loss = dr.mean(dr.square(image - target), axis=None)
         dr.backward(loss)
         opt.step()
+        opt.set_learning_rate({k: r * DECAY ** (it + 1) for k, r in RATES.items()})
         opt["glass.bsdf.eta"] = dr.clip(opt["glass.bsdf.eta"], 1.01, 3.0)
         opt["glass.bsdf.transmittance"] = dr.clip(opt["glass.bsdf.transmittance"], 0.0, 1.0)
         opt["light.intensity.value"] = dr.maximum(opt["light.intensity.value"], 0.0)
@@ -85,7 +89,7 @@ def optimize(res: int = 64, iterations: int = 80, log=print) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--res", type=int, default=64, help="image width (height: 3/4 of it)")
-    parser.add_argument("--iterations", type=int, default=80)
+    parser.add_argument("--iterations", type=int, default=100)
     args = parser.parse_args()
     out = optimize(args.res, args.iterations)
     print(f"loss fell by {out['losses'][0] / out['losses'][-1]:.0f}x")

@@ -180,3 +180,17 @@ def versions() -> dict:
     return {"whitted_plugin": __version__, "mitsuba": mi.__version__, "drjit": dr.__version__,
             "python": platform.python_version(), "numpy": np.__version__,
             "llvm": report.llvm_version, "llvm_path": report.llvm_path}
+
+
+def differentiated(scene: mi.Scene, suffixes: tuple[str, ...]) -> mi.SceneParameters:
+    """``mi.traverse(scene)`` with derivatives enabled on the keys that end with one of ``suffixes``."""
+    params = mi.traverse(scene)
+    for key, value in params.items():
+        if key.endswith(suffixes) and dr.is_diff_v(value):
+            dr.enable_grad(value)
+    params.update()
+    return params
+
+
+# The classic scene's BSDF parameters that the derivatives item differentiates.
+CLASSIC_KEYS = (".diffuse_reflectance", ".reflectivity", ".transmittance", ".eta", "color0.value", "color1.value")

@@ -15,24 +15,11 @@ import drjit as dr
 import mitsuba as mi
 
 from ..integrators.adjoint import attached
-from .common import classic_scene, sync, time_runs
+from .common import CLASSIC_KEYS, classic_scene, differentiated, sync, time_runs
 from .worker import run_worker
 
 TARGET_RATIO = 3.0
 FULL = (512, 512, 1)  # the issue's 512 x 512, max_depth 8
-
-
-def differentiated(scene: mi.Scene, suffixes: tuple[str, ...]) -> mi.SceneParameters:
-    """``mi.traverse(scene)`` with derivatives enabled on the keys that end with one of ``suffixes``."""
-    params = mi.traverse(scene)
-    for key, value in params.items():
-        if key.endswith(suffixes) and dr.is_diff_v(value):
-            dr.enable_grad(value)
-    params.update()
-    return params
-
-
-CLASSIC_KEYS = (".diffuse_reflectance", ".reflectivity", ".transmittance", ".eta", "color0.value", "color1.value")
 
 
 def _times(scene: mi.Scene, params, spp: int, repeats: int) -> dict:

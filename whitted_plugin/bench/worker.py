@@ -102,8 +102,7 @@ def gradient_memory(args: argparse.Namespace) -> dict:
 
     whitted_plugin.set_variant(args.variant)
     from ..integrators.adjoint import attached
-    from .common import classic_scene
-    from .gradients import CLASSIC_KEYS, differentiated
+    from .common import CLASSIC_KEYS, classic_scene, differentiated
 
     scene = classic_scene((args.width, args.height), max_depth=8)
     params = differentiated(scene, CLASSIC_KEYS)
