@@ -75,6 +75,7 @@ class Replay:
             for depth in range(wf.max_depth):
                 last = depth + 1 == wf.max_depth
                 _, _, parts, _ = wf.step(scene, table, lobes, ray, queue, depth, seed, Queue, last)
+                dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
                 child, links = (None, []) if last else _next_level(parts, Queue)
                 levels.append((queue, root, links))
                 if child is None:
