@@ -1,7 +1,7 @@
 """Inverse rendering with the ``whitted`` integrator: recover a glass sphere's index of refraction and
 colour and a point light's intensity from a target image, with Mitsuba's Adam optimizer.
 
-    PYTHONPATH=. .venv/bin/python examples/optimize_glass.py [--res 64] [--iterations 100]
+    PYTHONPATH=. .venv/bin/python examples/optimize_glass.py [--res 32] [--iterations 60]
 
 The target is rendered with the true values; the optimisation starts from wrong ones and follows
 ``mi.render(scene, params)``'s derivatives (the adjoint replay of the ray tree, through the
@@ -27,7 +27,7 @@ def scene(res: int) -> mi.Scene:
     T = mi.ScalarTransform4f
     return mi.load_dict({
         "type": "scene",
-        "integrator": {"type": "whitted", "max_depth": 6},
+        "integrator": {"type": "whitted", "max_depth": 4},  # eye, into the glass, out, the wall
         "sensor": {"type": "perspective", "fov": 40, "to_world": T().look_at([0, 0.5, -4], [0, 0, 0], [0, 1, 0]),
                    "film": {"type": "hdrfilm", "width": res, "height": res * 3 // 4, "pixel_format": "rgb"},
                    "sampler": {"type": "independent", "sample_count": 1}},
@@ -46,12 +46,12 @@ def _value(v) -> list[float]:
 
 # Adam's steps are about its learning rate in size: each value gets one in proportion to its scale,
 # decayed by DECAY a step so that the values settle instead of circling the optimum.
-RATES = {"glass.bsdf.eta": 0.01, "glass.bsdf.transmittance": 0.02, "light.intensity.value": 0.2}
-DECAY = 0.98
-BETA_1 = 0.9  # Adam's default
+RATES = {"glass.bsdf.eta": 0.015, "glass.bsdf.transmittance": 0.06, "light.intensity.value": 0.3}
+DECAY = 0.95
+BETA_1 = 0.8  # less momentum than Adam's default 0.9: the values overshoot less
 
 
-def optimize(res: int = 64, iterations: int = 100, log=print) -> dict:
+def optimize(res: int = 32, iterations: int = 60, log=print) -> dict:
     """Run the optimisation; returns the losses, the recovered values and their relative errors."""
     sc = scene(res)
     params = mi.traverse(sc)
@@ -88,8 +88,8 @@ def optimize(res: int = 64, iterations: int = 100, log=print) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--res", type=int, default=64, help="image width (height: 3/4 of it)")
-    parser.add_argument("--iterations", type=int, default=100)
+    parser.add_argument("--res", type=int, default=32, help="image width (height: 3/4 of it)")
+    parser.add_argument("--iterations", type=int, default=60)
     args = parser.parse_args()
     out = optimize(args.res, args.iterations)
     print(f"loss fell by {out['losses'][0] / out['losses'][-1]:.0f}x")

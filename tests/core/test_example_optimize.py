@@ -14,7 +14,7 @@ def test_glass_and_light_are_recovered_within_one_percent_and_the_loss_falls_100
     spec = importlib.util.spec_from_file_location("optimize_glass", EXAMPLE)
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
-    out = example.optimize(res=32, iterations=100, log=None)
+    out = example.optimize(res=32, iterations=60, log=None)
     losses = out["losses"]
     assert losses[0] / losses[-1] >= 100, losses[::10]
     for key, error in out["relative_errors"].items():
