@@ -130,11 +130,17 @@ class Lighting:
             # Where the shadow ray is blocked the light adds nothing, even from an infinite emitter (0 x inf).
             return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
 
+        # Under the adjoint replay (:mod:`.adjoint`) no loop is symbolic: Dr.Jit 1.5 cannot take
+        # reverse-mode derivatives of a symbolic loop through the arrays it captures (the hits). An
+        # area light's strata are unrolled (measured: 3x faster backward than an evaluated loop on
+        # the Cornell box), the loop over many lights and the transmissive shadow rays run evaluated.
+        tracked = dr.grad_enabled(si.p)
         if len(table.groups) <= INLINE_LIGHTS:
             # Few lights: each one's code inline, called directly (no virtual call).
             for emitter, first, side in table.groups:
-                if side == 1:
-                    L, rays = light(emitter, mi.UInt32(first), mi.UInt32(0), mi.UInt32(1), L, rays)
+                if side == 1 or tracked:  # (under the replay: the strata unrolled, one kernel, plain AD)
+                    for j in range(side * side):
+                        L, rays = light(emitter, mi.UInt32(first + j), mi.UInt32(j), mi.UInt32(side), L, rays)
                     continue
                 j = mi.UInt32(0)
                 j, L, rays = dr.while_loop(
@@ -155,7 +161,7 @@ class Lighting:
         eager = any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups)
         _, L, rays = dr.while_loop((mi.UInt32(0), L, rays), lambda k, L, rays: k < table.count, body,
                                    labels=("k", "L", "rays"), label="whitted_lights",
-                                   mode="evaluated" if eager else None)
+                                   mode="evaluated" if eager or tracked else None)
         return L, rays
 
     def visibility(self, scene, lobes, si, ds, active):
@@ -212,5 +218,6 @@ class Lighting:
 
         blocked = scene.ray_test(ray, active)
         _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, mi.Bool(blocked)), cond, body,
-                                         label="whitted_transmissive_shadow")
+                                         label="whitted_transmissive_shadow",
+                                         mode="evaluated" if dr.grad_enabled(ray) else None)
         return dr.select(active, T, 0.0), dr.select(active & ~blocked, 1, rays)

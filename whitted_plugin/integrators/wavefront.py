@@ -264,7 +264,7 @@ class Wavefront:
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
-             level: int, last: bool, eye=None, index_table: mi.Float | None = None):
+             level: int, last: bool, eye=None, index_table: mi.Float | None = None, evaluate: bool = True):
         """One depth of the tree: intersect the live rays of ``queue``, shade them, spawn their children.
 
         ``depth``: the tree depth (an opaque ``UInt32``, which keys the random numbers); ``level``:
@@ -274,7 +274,9 @@ class Wavefront:
         contribution (weighted by its throughput), the rays it cast, the children as ``(live mask,
         queue)`` pairs, uncompacted, at depth 0 the first-hit values (alpha, then the AOVs), and the
         share of each ray's sample that a holdout clears of alpha (None in scenes without holdouts).
-        A function of its arguments alone, so that it can be recorded and replayed."""
+        A function of its arguments alone, so that it can be recorded and replayed. ``evaluate``:
+        evaluate the outputs before returning (the derivatives' replay leaves them lazy, to compute
+        only what it uses)."""
         first = level == 0
         vis = lobes.visibility  # per-ray visibility flags (None: the scene has none)
         # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
@@ -324,7 +326,8 @@ class Wavefront:
                          self._shape_index(index_table, si, hit) if "shape_index" in self.aovs else None)
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
         parts = [] if last else self._children(si, bsdf, ray_d, queue, hit, Queue, lobes, level, seed)
-        dr.eval(contrib, cast, parts, first_hit, clear)
+        if evaluate:
+            dr.eval(contrib, cast, parts, first_hit, clear)
         return contrib, cast, parts, first_hit, clear
 
     def _shape_table(self, scene: mi.Scene) -> mi.Float:

@@ -11,6 +11,7 @@ import numpy as np
 from .. import settings
 from ..sampling import FrameStats, pattern_for
 from . import visibility
+from .adjoint import Replay, TreeOp, attached
 from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
@@ -95,6 +96,7 @@ def define() -> type:
             self._held = _Held()  # the scene's light table and lobes
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
+            self.replay = Replay(self.wavefront)  # the derivatives (render_forward, render_backward)
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
@@ -179,6 +181,62 @@ def define() -> type:
                 if evaluate:
                     dr.eval(image)
                 return image
+
+        def render_forward(self, scene, params=None, sensor=0, seed=0, spp=0):
+            """The image's tangent from the tangents set on ``params`` (Mitsuba's ``render_forward``)."""
+            leaves = []
+
+            def attach(L, trace_args):
+                # Each batch's tangent δL, computed now (a CustomOp's forward runs inside an isolated AD
+                # scope that the parameters' edges lie outside of), rides on a zero-valued leaf.
+                dL = self.replay.forward(*trace_args)
+                leaf = dr.zeros(mi.Color3f, dr.width(L))
+                dr.enable_grad(leaf)
+                dr.set_grad(leaf, dL)
+                leaves.append(leaf)
+                return L + leaf
+
+            with dr.resume_grad():
+                image = self._attached_frame(scene, params, sensor, seed, spp, attach)
+                dr.enqueue(dr.ADMode.Forward, leaves)
+                dr.traverse(dr.ADMode.Forward)
+                return dr.grad(image)
+
+        def render_backward(self, scene, params, grad_in, sensor=0, seed=0, spp=0):
+            """Accumulate the image adjoint ``grad_in`` into ``params``' gradients (Mitsuba's ``render_backward``)."""
+            with dr.resume_grad():
+                image = self._attached_frame(scene, params, sensor, seed, spp)
+                dr.set_grad(image, grad_in)
+                dr.enqueue(dr.ADMode.Backward, image)
+                dr.traverse(dr.ADMode.Backward)
+
+        def _attached_frame(self, scene, params, sensor, seed, spp, attach=None):
+            """The frame, rendered as ``render()`` does, with each batch's radiance attached to the
+            parameters that have derivatives enabled by a :class:`~.adjoint.TreeOp` (the replay), or
+            by ``attach(L, trace_args)``."""
+            if self.motion is not None:
+                raise ValueError("whitted: derivatives of a scene that moves during the shutter are not supported")
+            if isinstance(sensor, int):
+                sensor = scene.sensors()[sensor]
+            seed = seed_value(seed)
+            spp = int(spp) or sensor.sampler().sample_count()
+            inputs = attached(params if params is not None else mi.traverse(scene))
+            table, lobes = self.light_table(scene), self.scene_lobes(scene)
+            self.stats = FrameStats()
+
+            def trace(rays, ids, on_depth):
+                ray = mi.Ray3f(rays)
+                with dr.suspend_grad():
+                    result = self.trace(scene, ray, seed, ids, on_depth)
+                trace_args = (scene, table, lobes, ray, ids, seed)
+                if attach is not None:
+                    result.L = attach(result.L, trace_args)
+                else:
+                    result.L = dr.custom(TreeOp, self.replay, trace_args, result.L, inputs)
+                return result
+
+            return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp, self.memory_budget(scene),
+                                None, True, self.stats)
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             """One tree per lane, its random numbers keyed by the sampler (so a new sampler seed is a
