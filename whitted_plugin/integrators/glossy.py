@@ -184,12 +184,13 @@ class Glossy:
         a, b = dr.square(p_light * n_light), dr.square(p_bsdf * self.count)
         return dr.select(delta | (b == 0), 1.0, a / (a + b))
 
-    def emission_weight(self, scene, si, ref, p_bsdf, n_light: int, active):
+    def emission_weight(self, scene, si, ref, p_bsdf, n_light: int, active, evaluated: bool = False):
         """MIS weight of the emission a glossy child finds at ``si`` (0 in classic shading).
 
         ``ref``: its parent's position; ``p_bsdf``: the parent's glossy pdf of the direction (0
         for delta children, which keep weight 1). In physical shading the shadow rays sample every
-        emitter, the environment included."""
+        emitter, the environment included. ``evaluated``: call the emitters' pdf in evaluated mode
+        (an emitter that evaluates eagerly, :data:`.lights.EAGER_EMITTERS`, fails in a symbolic call)."""
         glossy = active & (p_bsdf > 0)
         if self.classic:  # the shadow rays light the glossy lobes alone; the environment is not sampled
             return dr.select(glossy & si.is_valid(), 0.0, 1.0)
@@ -197,7 +198,8 @@ class Glossy:
         it.p = ref
         ds = mi.DirectionSample3f(scene, si, it)
         emitter = si.emitter(scene)
-        p_light = emitter.pdf_direction(it, ds, glossy)
+        with dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, not evaluated and dr.flag(dr.JitFlag.SymbolicCalls)):
+            p_light = emitter.pdf_direction(it, ds, glossy)
         a, b = dr.square(p_bsdf * self.count), dr.square(p_light * n_light)
         return dr.select(glossy, dr.select(b == 0, 1.0, a / (a + b)), 1.0)
 

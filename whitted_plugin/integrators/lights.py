@@ -90,7 +90,8 @@ class Lighting:
             n_area = max((side * side for _, _, side in table.groups), default=1)
             if glossy.receives(level):
                 L_e = si.emitter(scene).eval(si)
-                w_b = glossy.emission_weight(scene, si, queue.ref, queue.pdf, n_area, mi.Bool(True))
+                eager = any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups)
+                w_b = glossy.emission_weight(scene, si, queue.ref, queue.pdf, n_area, mi.Bool(True), eager)
                 L += (w_b - 1.0) * L_e
             if glossy.at(level) and not self.classic:
                 mis = glossy.spawning(lobes.bsdfs, bsdf, active, queue.beta)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import logging
 import weakref
 from dataclasses import dataclass
 
@@ -27,6 +28,8 @@ import numpy as np
 from .lights import EAGER_EMITTERS, Lighting, LightTable
 from .lobes import DELTA, SceneLobes
 from .visibility import child_kind
+
+log = logging.getLogger("whitted_plugin")
 
 # Recordings a frozen step keeps (a tree has three phases: eye rays, deeper rays, the last depth;
 # glossy depths and other scenes or AOV sets add theirs); the least recently used goes beyond this.
@@ -156,6 +159,7 @@ class Wavefront:
         self._index_table = None  # (shape identities, the shapes, registry id -> 1 + place): see _shape_table
         self.freeze = True  # replay the recorded step where can_freeze() allows (False: trace every depth)
         self._frozen = None  # the frozen step, made on first use
+        self._unfrozen: set = set()  # the keys of the scene lobes whose step could not be recorded
         self._inputs = None  # (table, lobes, and the two as the recording takes them): see _frozen_inputs
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
@@ -173,8 +177,8 @@ class Wavefront:
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
         slot = dr.arange(mi.UInt32, n) if ids is None else mi.UInt32(ids)
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
-        step = self.step
-        if self.can_freeze(table, ray):
+        step, plain = self.step, (table, lobes)
+        if self.can_freeze(table, ray) and lobes.key not in self._unfrozen:
             step = self.frozen_step()
             table, lobes = self._frozen_inputs(table, lobes)
         index_table = self._shape_table(scene) if "shape_index" in self.aovs else None
@@ -184,8 +188,19 @@ class Wavefront:
             first = depth == 0
             last = depth + 1 == self.max_depth
             eye = (ray.maxt, ray.time, ray.wavelengths) if first else None
-            contrib, cast, parts, hits, clear = step(scene, table, lobes, queue, seed, dr.opaque(mi.UInt32, depth),
-                                                     self.phase(depth), last, eye, index_table)
+            args = (queue, seed, dr.opaque(mi.UInt32, depth), self.phase(depth), last, eye, index_table)
+            try:
+                contrib, cast, parts, hits, clear = step(scene, table, lobes, *args)
+            except RuntimeError as e:
+                if step == self.step or "record" not in str(e):
+                    raise
+                # Some scenes hold arrays that Dr.Jit cannot see as the recording's inputs: the plain
+                # step traces them (same image, slower small frames). Said once per scene, as info.
+                log.info("whitted: the per-depth step cannot be recorded for this scene (%s); tracing it "
+                         "at every depth instead", str(e).splitlines()[0][:160])
+                self._unfrozen.add(plain[1].key)
+                step, (table, lobes) = self.step, plain
+                contrib, cast, parts, hits, clear = step(scene, table, lobes, *args)
             if first:
                 first_hit = hits
             queue, links = (None, []) if last else _next_level(parts, Queue)
