@@ -120,3 +120,22 @@ def test_the_frozen_step_keeps_each_glossy_depth_apart():
         out.append(np.array(mi.render(scene, seed=5, spp=2)))
     assert out[0][..., :3].max() > 0
     assert np.array_equal(out[0], out[1])
+
+
+def test_a_mesh_moving_within_the_frame_renders_as_with_the_plain_step():
+    """Time strata move the scene between the frame's batches; replays of the recorded step across
+    those updates were measured wrong (a Blender moving ball at 0.93x), so moving frames trace plainly."""
+    from whitted_plugin.integrators.motion import Motion, Track, attach
+
+    scene = mi.load_dict({
+        "type": "scene", "integrator": {"type": "whitted", "time_samples": 4},
+        "sensor": {"type": "perspective", "film": {"type": "hdrfilm", "width": 24, "height": 16},
+                   "to_world": mi.ScalarTransform4f().look_at([0, 0, 6], [0, 0, 0], [0, 1, 0])},
+        "cube": {"type": "cube", "to_world": mi.ScalarTransform4f().scale(0.7)},
+        "wall": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, 0, -2]).scale(5)},
+        "light": {"type": "point", "position": [1.0, 2.0, 5.0], "intensity": 40.0},
+    })
+    v0 = np.array(mi.traverse(scene)["cube.vertex_positions"]).reshape(-1, 3)
+    attach(scene, Motion([Track("cube.vertex_positions", [0, 1], [v0, v0 + np.array([2.0, 0.0, 0.0])])]))
+    frozen, plain = render_both(scene)
+    assert np.array_equal(frozen, plain)

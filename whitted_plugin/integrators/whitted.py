@@ -176,8 +176,15 @@ def define() -> type:
                     return self.trace(scene, mi.Ray3f(rays), seed, ids, on_depth)
 
                 strata = TimeStrata(scene, self.motion, self.config.time_samples) if self.motion else None
-                image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
-                                     self.memory_budget(scene), progress, develop, self.stats, strata)
+                # A scene that moves between time strata within the frame is traced with the plain step:
+                # replays of the recorded step across those updates were measured wrong (a moving ball
+                # at 0.93x of the plain step's image; tests/core/test_frozen_step.py).
+                frozen, self.wavefront.freeze = self.wavefront.freeze, self.wavefront.freeze and strata is None
+                try:
+                    image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
+                                         self.memory_budget(scene), progress, develop, self.stats, strata)
+                finally:
+                    self.wavefront.freeze = frozen
                 if evaluate:
                     dr.eval(image)
                 return image
