@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import gc
 import logging
 import weakref
 from dataclasses import dataclass
@@ -247,12 +248,26 @@ class Wavefront:
         the tree, a scene, the AOVs), then replayed as its recorded kernels, at any width.
 
         It holds this object only weakly: a strong reference would make a cycle through the
-        recording that Python's collector cannot see, and keep the scene's arrays alive."""
+        recording that Python's collector cannot see, and keep the scene's arrays alive. Python's
+        cyclic collector is held off while it runs: a collection during a recording frees unrelated
+        objects (an earlier scene), whose release Dr.Jit cannot record, and the process aborts
+        (``enqueue_host_func(): this function cannot be recorded``)."""
         if self._frozen is None:
             ref = weakref.ref(self)
-            self._frozen = dr.freeze(lambda *args: _computed(ref().step(*args), args[3].slot),
-                                     state_fn=lambda *args: ref().frozen_state(*args), limit=FROZEN_LIMIT,
-                                     warn_after=FROZEN_LIMIT)
+            frozen = dr.freeze(lambda *args: _computed(ref().step(*args), args[3].slot),
+                               state_fn=lambda *args: ref().frozen_state(*args), limit=FROZEN_LIMIT,
+                               warn_after=FROZEN_LIMIT)
+
+            def without_collection(*args):
+                enabled = gc.isenabled()
+                gc.disable()
+                try:
+                    return frozen(*args)
+                finally:
+                    if enabled:
+                        gc.enable()
+
+            self._frozen = without_collection
         return self._frozen
 
     def _frozen_inputs(self, table: LightTable, lobes: SceneLobes):
