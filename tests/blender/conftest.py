@@ -8,6 +8,7 @@ Mitsuba variant) never meets the test process's.
 from __future__ import annotations
 
 import fcntl
+import os
 import subprocess
 import sys
 import zipfile
@@ -22,22 +23,23 @@ pytest.importorskip("bpy", reason="the Blender tests need the bpy module")
 
 
 @pytest.fixture(scope="session")
-def addon_zip(testrun_uid) -> Path:
+def addon_zip() -> Path:
     """The extension zip, built once per test run: under pytest-xdist the Blender jobs run on several
     workers, and the first to take the lock builds it (the wheel cache is shared) for the others."""
+    run = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid {os.getpid()}"  # without xdist: this process
     out = ROOT / "build" / "blender_addon"
     out.mkdir(parents=True, exist_ok=True)
     built = out / "built_for_run"
     with open(out / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if built.is_file() and built.read_text().split("\n")[0] == testrun_uid:
+        if built.is_file() and built.read_text().split("\n")[0] == run:
             return Path(built.read_text().split("\n")[1])
         proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "build_addon.py"), "--output-dir", str(out)],
                               capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         path = Path(proc.stdout.strip().splitlines()[-1])
         assert zipfile.is_zipfile(path)
-        built.write_text(f"{testrun_uid}\n{path}")
+        built.write_text(f"{run}\n{path}")
         return path
 
 
