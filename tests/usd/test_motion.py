@@ -158,10 +158,33 @@ def test_info_reports_the_lens_the_shutter_and_the_moving_prims(write_usda):
     assert j["motion"]["prims"] == ["/ball", "/spin/bar"]
 
 
+STRATA = 4  # time strata of the blur tests
+
+
+def assert_blur_is_the_mean_of_stills(write_usda, name: str, body: str) -> None:
+    """The stage rendered moving (:data:`STRATA` time strata) against the mean of the same stage with a closed
+    shutter read at each stratum's time: equal within noise, and unlike the first still."""
+    moving = write_usda(f"{name}.usda", body, header=ANIMATED)
+    integrator = {"type": "whitted", "aa": "jitter", "aa_grid": 4, "time_samples": STRATA}
+    scene = usd.load_scene(moving, frame=1, resolution=(40, 10), integrator=integrator)
+    assert scene.integrator().motion is not None
+    ours = np.array(mi.render(scene, spp=4, seed=0))[..., :3]
+    again = np.array(mi.render(scene, spp=4, seed=1))[..., :3]
+    still = write_usda(f"{name}_still.usda", body.replace("double shutter:close = 1", "double shutter:close = 0"),
+                       header=ANIMATED)
+    statics = [np.array(mi.render(usd.load_scene(still, frame=1 + u, resolution=(40, 10), integrator=integrator),
+                                  spp=4))[..., :3] for u in stratum_times(STRATA)]
+    ref = np.mean(statics, axis=0)
+    noise = np.abs(ours - again).mean() / np.sqrt(2)
+    print(f"{name}: |moving - mean of statics| {np.abs(ours - ref).mean():.5f}, noise {noise:.5f}, "
+          f"|moving - first static| {np.abs(ours - statics[0]).mean():.5f}")
+    assert np.abs(ours - ref).mean() < 1.3 * noise
+    assert np.abs(ours - statics[0]).mean() > 5 * noise
+
+
 def test_a_usd_sphere_blurs_as_the_mean_of_the_stage_read_at_the_stratum_times(write_usda):
     """The stage rendered with its shutter open against the same stage read (shutter closed) at
     each stratum's time and rendered still: the mean of those images, within noise."""
-    K = 4
     body = '''
 def Camera "cam"
 {
@@ -178,20 +201,7 @@ def DistantLight "sun"
     float inputs:intensity = 3
 }
 ''' + BALL
-    moving = write_usda("moving.usda", body, header=ANIMATED)
-    integrator = {"type": "whitted", "aa": "jitter", "aa_grid": 4, "time_samples": K}
-    scene = usd.load_scene(moving, frame=1, resolution=(40, 10), integrator=integrator)
-    assert scene.integrator().motion is not None
-    ours = np.array(mi.render(scene, spp=4, seed=0))[..., :3]
-    again = np.array(mi.render(scene, spp=4, seed=1))[..., :3]
-    still = write_usda("still.usda", body.replace("double shutter:close = 1", "double shutter:close = 0"),
-                       header=ANIMATED)
-    statics = [np.array(mi.render(usd.load_scene(still, frame=1 + u, resolution=(40, 10), integrator=integrator),
-                                  spp=4))[..., :3] for u in stratum_times(K)]
-    ref = np.mean(statics, axis=0)
-    noise = np.abs(ours - again).mean() / np.sqrt(2)
-    assert np.abs(ours - ref).mean() < 1.3 * noise
-    assert np.abs(ours - statics[0]).mean() > 5 * noise
+    assert_blur_is_the_mean_of_stills(write_usda, "moving", body)
 
 
 def test_a_spinning_usd_mesh_sweeps_its_area_and_the_scene_is_put_back(write_usda):
@@ -217,7 +227,6 @@ def test_a_moving_camera_blurs_as_the_mean_of_the_stage_read_at_the_stratum_time
     """A camera panning past a still lit sphere: each stratum's camera rays leave from the camera at
     that stratum's time, so the image is the mean of the still stage read there (shutter closed,
     no motion code involved), within noise; info lists the camera among the moving prims."""
-    K = 4
     body = '''
 def Camera "cam"
 {
@@ -243,25 +252,13 @@ def Sphere "ball"
     assert [t.key for t in spec.motion.tracks] == ["sensor.to_world"] and spec.motion.prims == ["/cam"]
     assert not [w for w in spec.report.warnings if w.kind == "motion"]
     assert "moving prims (1):\n  /cam (to_world)" in info_text(spec)
-    integrator = {"type": "whitted", "aa": "jitter", "aa_grid": 4, "time_samples": K}
-    scene = usd.load_scene(moving, frame=1, resolution=(40, 10), integrator=integrator)
-    ours = np.array(mi.render(scene, spp=4, seed=0))[..., :3]
-    again = np.array(mi.render(scene, spp=4, seed=1))[..., :3]
-    still = write_usda("pan_still.usda", body.replace("double shutter:close = 1", "double shutter:close = 0"),
-                       header=ANIMATED)
-    statics = [np.array(mi.render(usd.load_scene(still, frame=1 + u, resolution=(40, 10), integrator=integrator),
-                                  spp=4))[..., :3] for u in stratum_times(K)]
-    ref = np.mean(statics, axis=0)
-    noise = np.abs(ours - again).mean() / np.sqrt(2)
-    assert np.abs(ours - ref).mean() < 1.3 * noise
-    assert np.abs(ours - statics[0]).mean() > 5 * noise
+    assert_blur_is_the_mean_of_stills(write_usda, "pan", body)
 
 
 def test_moving_lights_blur_as_the_mean_of_the_stage_read_at_the_stratum_times(write_usda):
     """A point light, a sphere light and a distant light moving in the shutter over a still sphere
     and floor: each is read again at the knots (position, centre, direction), and the image is the
     mean of the still stage read at the stratum times, within noise."""
-    K = 4
     body = camera(focal=35, open=0, close=1) + '''
 def SphereLight "bulb"
 {
@@ -299,17 +296,4 @@ def Cube "wall"
     spec = usd.read(moving, frame=1)
     assert {t.key for t in spec.motion.tracks} == {"bulb.position", "orb.to_world", "sun.to_world"}
     assert not [w for w in spec.report.warnings if w.kind == "motion"]
-    integrator = {"type": "whitted", "aa": "jitter", "aa_grid": 4, "time_samples": K}
-    scene = usd.load_scene(moving, frame=1, resolution=(40, 10), integrator=integrator)
-    ours = np.array(mi.render(scene, spp=4, seed=0))[..., :3]
-    again = np.array(mi.render(scene, spp=4, seed=1))[..., :3]
-    still = write_usda("lights_still.usda", body.replace("double shutter:close = 1", "double shutter:close = 0"),
-                       header=ANIMATED)
-    statics = [np.array(mi.render(usd.load_scene(still, frame=1 + u, resolution=(40, 10), integrator=integrator),
-                                  spp=4))[..., :3] for u in stratum_times(K)]
-    ref = np.mean(statics, axis=0)
-    noise = np.abs(ours - again).mean() / np.sqrt(2)
-    print(f"|moving - mean of statics| {np.abs(ours - ref).mean():.5f}, noise {noise:.5f}, "
-          f"|moving - first static| {np.abs(ours - statics[0]).mean():.5f}")
-    assert np.abs(ours - ref).mean() < 1.3 * noise
-    assert np.abs(ours - statics[0]).mean() > 5 * noise
+    assert_blur_is_the_mean_of_stills(write_usda, "lights", body)
