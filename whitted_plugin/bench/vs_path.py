@@ -70,8 +70,14 @@ def _path_point(scene: mi.Scene, spp: int, repeats: int, reference: np.ndarray, 
 def equal_time_point(path_scene: mi.Scene, target_s: float, a: float, b: float, repeats: int,
                      reference: np.ndarray, seed0: int, tries: int = 3) -> dict:
     """``path`` at the spp whose median time is closest to ``target_s``: first from the time fit,
-    then corrected by the measured time (the cost per sample is not quite constant)."""
-    spp = max(1, round((target_s - a) / b))
+    then corrected by the measured time (the cost per sample is not quite constant).
+
+    Each correction moves the spp by at most 8x, and no spp exceeds what one Mitsuba wavefront holds
+    (2^31 samples over the film): a noisy point timed below the fit's intercept once asked ``path``
+    for millions of samples per pixel, which Mitsuba refuses."""
+    width, height = path_scene.sensors()[0].film().crop_size()
+    most = max(1, 2**31 // (width * height))
+    spp = int(min(max(1, round((target_s - a) / max(b, 1e-12))), most))
     best = None
     for i in range(tries):
         point = _path_point(path_scene, spp, repeats, reference, seed0 + 10 * i)
@@ -80,7 +86,7 @@ def equal_time_point(path_scene: mi.Scene, target_s: float, a: float, b: float, 
         if abs(point["median_s"] - target_s) <= 0.1 * target_s:
             break
         per_spp = max(point["median_s"] - a, 1e-6) / spp
-        spp = max(1, round((target_s - a) / per_spp))
+        spp = int(min(max(1, spp // 8, round((target_s - a) / per_spp)), 8 * spp, most))
     return best
 
 
