@@ -43,6 +43,11 @@ class LightTable:
     emitters: list
     key: tuple = ()
 
+    @property
+    def eager(self) -> bool:
+        """Whether some light samples eagerly (:data:`EAGER_EMITTERS`): its code runs evaluated."""
+        return any(e.class_name() in EAGER_EMITTERS for e, _, _ in self.groups)
+
 
 def build_light_table(scene_emitters: list, area_samples: int, include_environment: bool) -> LightTable:
     """Flatten a scene's emitters (``scene.emitters()``, in order) into shadow-sample entries."""
@@ -90,8 +95,7 @@ class Lighting:
             n_area = max((side * side for _, _, side in table.groups), default=1)
             if glossy.receives(level):
                 L_e = si.emitter(scene).eval(si)
-                eager = any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups)
-                w_b = glossy.emission_weight(scene, si, queue.ref, queue.pdf, n_area, mi.Bool(True), eager)
+                w_b = glossy.emission_weight(scene, si, queue.ref, queue.pdf, n_area, mi.Bool(True), table.eager)
                 L += (w_b - 1.0) * L_e
             if glossy.at(level) and not self.classic:
                 mis = glossy.spawning(lobes.bsdfs, bsdf, active, queue.beta)
@@ -159,7 +163,7 @@ class Lighting:
             side = dr.maximum(dr.gather(mi.UInt32, table.side, k, active), 1)  # masked lanes read 0
             return k + 1, *light(emitter, k, j, side, L, rays)
 
-        eager = any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups)
+        eager = table.eager
         _, L, rays = dr.while_loop((mi.UInt32(0), L, rays), lambda k, L, rays: k < table.count, body,
                                    labels=("k", "L", "rays"), label="whitted_lights",
                                    mode="evaluated" if eager or tracked else None)

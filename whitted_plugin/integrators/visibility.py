@@ -16,9 +16,8 @@ shadows.
 
 The flags come from the integrator's ``hide_*`` and ``holdout`` settings (shape ids) and are
 turned, once per scene, into a table indexed by Dr.Jit's registry id of the shape or instance hit
-(what a shape pointer holds in a JIT variant; :meth:`.wavefront.Wavefront._shape_index` reads it
-the same way). A scene that names no shape gets no table, and the wavefront traces exactly as
-before.
+(:mod:`.shape_ids`, shared with the shape-index AOV). A scene that names no shape gets no table,
+and the wavefront traces exactly as before.
 """
 
 from __future__ import annotations
@@ -29,6 +28,8 @@ from dataclasses import dataclass
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+
+from .shape_ids import lookup, registry_id
 
 log = logging.getLogger("whitted_plugin")
 
@@ -62,10 +63,7 @@ class Visibility:
         return self.skips or self.holdout
 
     def _bits(self, shape, instance, active) -> mi.UInt32:
-        inst = dr.reinterpret_array(mi.UInt32, instance)
-        rid = dr.select(inst > 0, inst, dr.reinterpret_array(mi.UInt32, shape))
-        ok = active & (rid < dr.width(self.table))
-        return dr.gather(mi.UInt32, self.table, rid, ok)
+        return lookup(self.table, shape, instance, active)
 
     def hidden(self, shape, instance, kind, active) -> mi.Bool:
         """Where the shape hit (``shape``/``instance`` of an interaction) is hidden from rays of ``kind``."""
@@ -164,7 +162,7 @@ def build(scene: mi.Scene, config) -> Visibility | None:
     by_id: dict[str, list] = {}
     for s in shapes:
         by_id.setdefault(s.id(), []).append(s)
-    rids = {id(s): int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s)).numpy()[0]) for s in shapes}
+    rids = {id(s): registry_id(s) for s in shapes}
     table = np.zeros(max(rids.values(), default=0) + 1, np.uint32)
     missing = []
     for name, ids in named.items():

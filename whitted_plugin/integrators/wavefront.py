@@ -26,8 +26,9 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from .lights import EAGER_EMITTERS, Lighting, LightTable
+from .lights import Lighting, LightTable
 from .lobes import DELTA, SceneLobes
+from .shape_ids import lookup, registry_id
 from .visibility import child_kind
 
 log = logging.getLogger("whitted_plugin")
@@ -241,7 +242,7 @@ class Wavefront:
         is a JIT one, no gradients are tracked through the rays, and no light samples eagerly
         (an evaluated loop reads its state back, which a recording cannot)."""
         return (self.freeze and dr.is_jit_v(mi.Float) and not dr.grad_enabled(ray.o, ray.d)
-                and not any(e.class_name() in EAGER_EMITTERS for e, _, _ in table.groups))
+                and not table.eager)
 
     def frozen_step(self):
         """:meth:`step` as a frozen function (``dr.freeze``): traced once per input layout (a phase of
@@ -366,7 +367,7 @@ class Wavefront:
         shapes = scene.shapes()
         key = tuple(id(s) for s in shapes)
         if self._index_table is None or self._index_table[0] != key:
-            ids = np.array([dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s)).numpy()[0] for s in shapes], np.uint32)
+            ids = np.array([registry_id(s) for s in shapes], np.uint32)
             table = np.zeros(int(ids.max(initial=0)) + 1, np.float32)
             table[ids] = np.arange(1, len(ids) + 1, dtype=np.float32)
             self._index_table = (key, shapes, mi.Float(table))
@@ -376,9 +377,7 @@ class Wavefront:
     def _shape_index(table: mi.Float, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Float:
         """1 + the place in ``scene.shapes()`` of the shape hit (of its instance, for a shape in a
         shape group), 0 on a miss; ``table`` from :meth:`_shape_table`."""
-        inst = dr.reinterpret_array(mi.UInt32, si.instance)
-        rid = dr.select(inst > 0, inst, dr.reinterpret_array(mi.UInt32, si.shape))
-        return dr.select(hit, dr.gather(mi.Float, table, rid, hit & (rid < dr.width(table))), 0.0)
+        return dr.select(hit, lookup(table, si.shape, si.instance, hit), 0.0)
 
     def _children(self, si, bsdf, ray, queue, hit, Queue, lobes: SceneLobes, depth: int = 0, seed=None):
         """The mirror, refracted, pass-through and glossy rays of each hit, with their live masks.
