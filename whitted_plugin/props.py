@@ -72,6 +72,10 @@ class Param:
     def grad_enabled(self) -> bool:
         return self.texture is None and dr.grad_enabled(self.value)
 
+    def literal(self) -> tuple | None:
+        """The constant that kernels hold (None for a texture, or where :meth:`eval` uses the member)."""
+        return None if self.constant is None or _tracked(self.value) else tuple(self.constant)
+
     def max(self) -> float | None:
         """The largest channel of a constant; ``None`` for a texture (no scalar summary is taken of it)."""
         return None if self.texture is not None else max(self.constant)
@@ -122,6 +126,10 @@ class ScalarParam:
 
     def grad_enabled(self) -> bool:
         return dr.grad_enabled(self.value)
+
+    def literal(self) -> float | None:
+        """The constant that kernels hold (None where :meth:`eval` uses the member)."""
+        return None if _tracked(self.value) else self.constant
 
     def changed(self, keys) -> bool:
         hit = self.name in keys

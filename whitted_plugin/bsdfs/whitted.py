@@ -139,10 +139,11 @@ def define() -> type:
         def literals(self) -> tuple:
             """The Python values that its kernels hold as constants (the constant parameters, the lobes,
             the options): a frozen caller (the integrator's replayed step) keys its recordings by them,
-            since ``params.update()`` changes them without changing any traversed array's layout."""
-            colours = tuple(None if p is None or p.constant is None else tuple(p.constant)
-                            for p in (self.c_r, self.c_p, self.k_s, self.k_t))
-            return (colours, self.exponent.constant, self.eta.constant, self.fresnel, self.c_p_derived,
+            since ``params.update()`` changes them without changing any traversed array's layout. A
+            parameter with derivatives enabled is a variable in the kernels: its value keys nothing, so
+            that an optimisation step replays the recordings."""
+            colours = tuple(None if p is None else p.literal() for p in (self.c_r, self.c_p, self.k_s, self.k_t))
+            return (colours, self.exponent.literal(), self.eta.literal(), self.fresnel, self.c_p_derived,
                     tuple(int(f) for f in self.m_components))
 
         def parameters_changed(self, keys=()):

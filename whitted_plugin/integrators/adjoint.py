@@ -27,10 +27,16 @@ film, the sampling patterns and anything after the render are plain Dr.Jit AD on
 
 from __future__ import annotations
 
+import gc
+import logging
+import weakref
+
 import drjit as dr
 import mitsuba as mi
 
-from .wavefront import Wavefront, _next_level, _queue_type
+from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type
+
+log = logging.getLogger("whitted_plugin")
 
 # The queue's differentiable fields (the slot only keys random numbers).
 FIELDS = ("o", "d", "beta", "pdf", "ref")
@@ -60,6 +66,9 @@ class Replay:
     def __init__(self, wavefront: Wavefront):
         self.wavefront = wavefront
         self.peak_lanes = 0  # the most rays held by the last replay's queues (all depths together)
+        self.freeze = True  # replay recorded steps where the wavefront allows (False: trace every depth)
+        self._frozen = None  # the frozen adjoint step, made on first use
+        self._unfrozen: set = set()  # the keys of the scene lobes whose adjoint step could not be recorded
 
     def _step(self, scene, table, lobes, ray, queue, depth: int, seed, last: bool):
         """The primal's own per-depth step (:meth:`.wavefront.Wavefront.step`, not replayed), outputs
@@ -73,7 +82,8 @@ class Replay:
 
     def _levels(self, scene, table, lobes, ray, ids, seed):
         """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
-        child links (only what the children need is computed: the lighting is never evaluated)."""
+        child links. Runs the forward render's recorded step where it can (its lighting is computed
+        and dropped: a replay costs less than tracing the children alone)."""
         wf = self.wavefront
         vis = lobes.visibility
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
@@ -82,11 +92,19 @@ class Replay:
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         root = dr.arange(mi.UInt32, n)
         levels = []
+        frozen = self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen
+        index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         with dr.suspend_grad():
             for depth in range(wf.max_depth):
                 last = depth + 1 == wf.max_depth
-                _, parts = self._step(scene, table, lobes, ray, queue, depth, seed, last)
-                dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
+                if frozen:
+                    eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
+                    slim = wf._frozen_inputs(table, lobes)
+                    _, _, parts, _, _ = wf.frozen_step()(scene, *slim, queue, seed, dr.opaque(mi.UInt32, depth),
+                                                         wf.phase(depth), last, eye, index_table)
+                else:
+                    _, parts = self._step(scene, table, lobes, ray, queue, depth, seed, last)
+                    dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
                 child, links = (None, []) if last else _next_level(parts, Queue)
                 levels.append((queue, root, links))
                 if child is None:
@@ -99,28 +117,81 @@ class Replay:
         self.peak_lanes = sum(dr.width(q.o) for q, _, _ in levels)
         return Queue, levels
 
+    def _adjoint(self, scene, table, lobes, queue, root, dL, below, seed, depth, level: int, last: bool, eye,
+                 index_table):
+        """One depth of the reverse sweep: re-run depth ``depth`` from its stored ``queue`` with its floats
+        as AD leaves, differentiate ``δL · contrib + Σ δqueue_{k+1} · children`` (``below``: the depth
+        below's adjoint and the child links, None at the deepest depth) and return ``δqueue`` of this
+        depth. The scene parameters accumulate their share. A function of its arguments alone, so
+        that it can be recorded and replayed (:meth:`adjoint_step`)."""
+        with dr.resume_grad():
+            q = _leaf_queue(type(queue), queue)
+            contrib, _, parts, _, _ = self.wavefront.step(scene, table, lobes, q, seed, depth, level, last, eye,
+                                                          index_table, evaluate=False)
+            objective = _dot(contrib, dr.gather(mi.Color3f, dL, root))
+            if below is not None:
+                adjoint, links = below
+                for (_, child), (pos, live) in zip(parts, links, strict=True):
+                    for f in FIELDS:
+                        value = getattr(child, f)
+                        objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
+            if dr.grad_enabled(objective):
+                dr.backward(objective, flags=KEEP_EDGES)
+            return tuple(dr.grad(getattr(q, f)) for f in FIELDS)
+
+    def adjoint_step(self):
+        """:meth:`_adjoint` as a frozen function (``dr.freeze``, which records the AD traversal too), keyed
+        as the wavefront's own frozen step is; made on first use."""
+        if self._frozen is None:
+            ref = weakref.ref(self)
+            wf = weakref.ref(self.wavefront)
+            frozen = dr.freeze(lambda *args: _computed(ref()._adjoint(*args), args[3].slot),
+                               state_fn=lambda *a: wf().frozen_state(a[0], a[1], a[2], a[3], a[7], a[8], a[9], a[10]),
+                               limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
+
+            def without_collection(*args):
+                enabled = gc.isenabled()
+                gc.disable()
+                try:
+                    return frozen(*args)
+                finally:
+                    if enabled:
+                        gc.enable()
+
+            self._frozen = without_collection
+        return self._frozen
+
     def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f) -> None:
         """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients."""
+        wf = self.wavefront
         seed = dr.opaque(mi.UInt32, seed)
         ray = dr.detach(ray)
-        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
-        adjoint = None  # δqueue of the depth below
+        _, levels = self._levels(scene, table, lobes, ray, ids, seed)
+        index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
+        dL = dr.detach(dL)
+        step, inputs = self._adjoint, (table, lobes)
+        if self.freeze and wf.can_freeze(table, ray) and lobes.key not in self._unfrozen:
+            step, inputs = self.adjoint_step(), wf._frozen_inputs(table, lobes)
+        below = None  # (δqueue, child links) of the depth below
         for depth in reversed(range(len(levels))):
-            queue, root, links = levels[depth]
+            queue, root, _ = levels[depth]
             deepest = depth + 1 == len(levels)  # its children are all dead (or it is the last depth)
-            with dr.resume_grad():
-                q = _leaf_queue(Queue, queue)
-                contrib, parts = self._step(scene, table, lobes, ray, q, depth, seed, deepest)
-                objective = _dot(contrib, dr.gather(mi.Color3f, dL, root))
-                if adjoint is not None:
-                    for (live, child), (pos, _) in zip(parts, links, strict=True):
-                        for f in FIELDS:
-                            value = getattr(child, f)
-                            objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
-                if dr.grad_enabled(objective):
-                    dr.backward(objective, flags=KEEP_EDGES)
-                adjoint = {f: dr.grad(getattr(q, f)) for f in FIELDS}
-                dr.eval(adjoint)
+            eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
+            args = (queue, root, dL, below, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), deepest, eye,
+                    index_table)
+            try:
+                adjoint = step(scene, *inputs, *args)
+            except RuntimeError as e:
+                if step == self._adjoint or "record" not in str(e):
+                    raise
+                log.info("whitted: the adjoint step cannot be recorded for this scene (%s); tracing it at every "
+                         "depth instead", str(e).splitlines()[0][:160])
+                self._unfrozen.add(lobes.key)
+                step, inputs = self._adjoint, (table, lobes)
+                adjoint = step(scene, *inputs, *args)
+            adjoint = dict(zip(FIELDS, adjoint, strict=True))
+            dr.eval(adjoint)
+            below = None if depth == 0 else (adjoint, levels[depth - 1][2])
             levels[depth] = None  # this depth's queue is no longer needed
 
     def forward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed) -> mi.Color3f:

@@ -135,10 +135,10 @@ class Lighting:
             # Where the shadow ray is blocked the light adds nothing, even from an infinite emitter (0 x inf).
             return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
 
-        # Under the adjoint replay (:mod:`.adjoint`) no loop is symbolic: Dr.Jit 1.5 cannot take
-        # reverse-mode derivatives of a symbolic loop through the arrays it captures (the hits). An
-        # area light's strata are unrolled (measured: 3x faster backward than an evaluated loop on
-        # the Cornell box), the loop over many lights and the transmissive shadow rays run evaluated.
+        # Under the adjoint replay (:mod:`.adjoint`) an area light's strata are unrolled (measured: 3x faster
+        # backward than an evaluated loop on the Cornell box); the loop over many lights and the
+        # transmissive shadow rays stay symbolic with ``max_iterations`` (Dr.Jit reverses a symbolic loop
+        # only with that bound), so that the recorded adjoint step replays them for any data.
         tracked = dr.grad_enabled(si.p)
         if len(table.groups) <= INLINE_LIGHTS:
             # Few lights: each one's code inline, called directly (no virtual call).
@@ -163,10 +163,11 @@ class Lighting:
             side = dr.maximum(dr.gather(mi.UInt32, table.side, k, active), 1)  # masked lanes read 0
             return k + 1, *light(emitter, k, j, side, L, rays)
 
-        eager = table.eager
+        eager = table.eager  # (under the replay: symbolic, bounded for reverse mode, as the shadow loop below)
         _, L, rays = dr.while_loop((mi.UInt32(0), L, rays), lambda k, L, rays: k < table.count, body,
                                    labels=("k", "L", "rays"), label="whitted_lights",
-                                   mode="evaluated" if eager or tracked else None)
+                                   mode="evaluated" if eager else None,
+                                   max_iterations=table.count if tracked and not eager else None)
         return L, rays
 
     def visibility(self, scene, lobes, si, ds, active):
@@ -198,11 +199,17 @@ class Lighting:
         rays = mi.UInt32(0)
         segment = mi.UInt32(0)
         target = ds.p
+        # Under the adjoint replay the loop stays symbolic, bounded for reverse mode (an evaluated loop
+        # reads its condition back: a recorded replay would repeat the recorded number of segments), and
+        # carries its mask as an integer (Dr.Jit 1.5's LLVM backend miscompiles a mask in the state
+        # that a reverse-mode loop stores: "defined with type '<16 x i8>' but expected '<16 x i1>'").
+        tracked = dr.grad_enabled(ray)
 
         def cond(ray, T, rays, segment, active):
-            return active
+            return active != 0 if tracked else active
 
         def body(ray, T, rays, segment, active):
+            active = active != 0 if tracked else active
             si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
             rays += dr.select(active, 1, 0)
             hit = active & si.is_valid()
@@ -219,10 +226,11 @@ class Lighting:
             T = dr.select(active & (segment >= self.max_segments), 0.0, T)
             active &= segment < self.max_segments
             ray = dr.select(active, si.spawn_ray_to(target), ray)
-            return ray, T, rays, segment, active
+            return ray, T, rays, segment, dr.select(active, mi.UInt32(1), 0) if tracked else active
 
         blocked = scene.ray_test(ray, active)
-        _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, mi.Bool(blocked)), cond, body,
+        alive = dr.select(blocked, mi.UInt32(1), 0) if tracked else mi.Bool(blocked)
+        _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, alive), cond, body,
                                          label="whitted_transmissive_shadow",
-                                         mode="evaluated" if dr.grad_enabled(ray) else None)
+                                         max_iterations=self.max_segments if tracked else None)
         return dr.select(active, T, 0.0), dr.select(active & ~blocked, 1, rays)
