@@ -34,6 +34,7 @@ import weakref
 import drjit as dr
 import mitsuba as mi
 
+from .lights import INLINE_LIGHTS, LightTable
 from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type
 
 log = logging.getLogger("whitted_plugin")
@@ -67,7 +68,7 @@ class Replay:
         self.wavefront = wavefront
         self.peak_lanes = 0  # the most rays held by the last replay's queues (all depths together)
         self.freeze = True  # replay recorded steps where the wavefront allows (False: trace every depth)
-        self._frozen = None  # the frozen adjoint step, made on first use
+        self._frozen: dict = {}  # the frozen sweep steps, by name (_frozen_fn)
         self._unfrozen: set = set()  # the keys of the scene lobes whose adjoint step could not be recorded
 
     def _step(self, scene, table, lobes, ray, queue, depth: int, seed, last: bool):
@@ -80,10 +81,15 @@ class Replay:
                                           eye, index_table, evaluate=False)
         return contrib, parts
 
+    def _children(self, scene, table, lobes, queue, seed, depth, level: int, eye, index_table) -> list:
+        """The children of one depth (:meth:`.wavefront.Wavefront.step`'s, before compaction): what the
+        primal sweep needs; the lighting is traced but never evaluated."""
+        return self.wavefront.step(scene, table, lobes, queue, seed, depth, level, False, eye, index_table,
+                                   evaluate=False)[2]
+
     def _levels(self, scene, table, lobes, ray, ids, seed):
         """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
-        child links. Runs the forward render's recorded step where it can (its lighting is computed
-        and dropped: a replay costs less than tracing the children alone)."""
+        child links (recorded and replayed, :meth:`_frozen_fn`, where the forward's step may be)."""
         wf = self.wavefront
         vis = lobes.visibility
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
@@ -92,20 +98,20 @@ class Replay:
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         root = dr.arange(mi.UInt32, n)
         levels = []
-        frozen = self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen
+        children, inputs = self._children, (table, lobes)
+        if self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
+            children, inputs = self._frozen_fn("children"), wf._frozen_inputs(table, lobes)
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         with dr.suspend_grad():
             for depth in range(wf.max_depth):
-                last = depth + 1 == wf.max_depth
-                if frozen:
-                    eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
-                    slim = wf._frozen_inputs(table, lobes)
-                    _, _, parts, _, _ = wf.frozen_step()(scene, *slim, queue, seed, dr.opaque(mi.UInt32, depth),
-                                                         wf.phase(depth), last, eye, index_table)
-                else:
-                    _, parts = self._step(scene, table, lobes, ray, queue, depth, seed, last)
-                    dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
-                child, links = (None, []) if last else _next_level(parts, Queue)
+                if depth + 1 == wf.max_depth:  # the last depth has no children
+                    levels.append((queue, root, []))
+                    break
+                eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
+                parts = children(scene, *inputs, queue, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), eye,
+                                 index_table)
+                dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
+                child, links = _next_level(parts, Queue)
                 levels.append((queue, root, links))
                 if child is None:
                     break
@@ -123,7 +129,7 @@ class Replay:
         as AD leaves, differentiate ``δL · contrib + Σ δqueue_{k+1} · children`` (``below``: the depth
         below's adjoint and the child links, None at the deepest depth) and return ``δqueue`` of this
         depth. The scene parameters accumulate their share. A function of its arguments alone, so
-        that it can be recorded and replayed (:meth:`adjoint_step`)."""
+        that it can be recorded and replayed (:meth:`_frozen_fn`)."""
         with dr.resume_grad():
             q = _leaf_queue(type(queue), queue)
             contrib, _, parts, _, _ = self.wavefront.step(scene, table, lobes, q, seed, depth, level, last, eye,
@@ -139,17 +145,29 @@ class Replay:
                 dr.backward(objective, flags=KEEP_EDGES)
             return tuple(dr.grad(getattr(q, f)) for f in FIELDS)
 
-    def adjoint_step(self):
-        """:meth:`_adjoint` as a frozen function (``dr.freeze``, which records the AD traversal too), keyed
-        as the wavefront's own frozen step is; made on first use."""
-        if self._frozen is None:
-            ref = weakref.ref(self)
-            wf = weakref.ref(self.wavefront)
-            frozen = dr.freeze(lambda *args: _computed(ref()._adjoint(*args), args[3].slot),
-                               state_fn=lambda *a: wf().frozen_state(a[0], a[1], a[2], a[3], a[7], a[8], a[9], a[10]),
-                               limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
+    def can_freeze(self, table: LightTable, ray: mi.Ray3f) -> bool:
+        """Whether the reverse sweep may replay its recorded step: where the forward's may, and with at
+        most :data:`~.lights.INLINE_LIGHTS` lights (more run an evaluated loop under the replay, whose
+        recording Dr.Jit's dry run rejects on every call: it would record anew each time)."""
+        return self.freeze and self.wavefront.can_freeze(table, ray) and len(table.groups) <= INLINE_LIGHTS
 
-            def without_collection(*args):
+    def _frozen_fn(self, name: str):
+        """:meth:`_children` or :meth:`_adjoint` (``name``) as a frozen function (``dr.freeze``, which
+        records an AD traversal too), keyed as the wavefront's own frozen step is; made on first use.
+        Literal outputs are made computed (:func:`.wavefront._computed`): a zero gradient replayed as
+        recorded would keep the recording's width."""
+        if name not in self._frozen:
+            ref, wf = weakref.ref(self), weakref.ref(self.wavefront)
+            if name == "children":  # (scene, table, lobes, queue, seed, depth, level, eye, index_table)
+                frozen = dr.freeze(lambda *a: _computed(ref()._children(*a), a[3].slot),
+                                   state_fn=lambda *a: wf().frozen_state(*a[:7], False),
+                                   limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
+            else:  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
+                frozen = dr.freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
+                                   state_fn=lambda *a: wf().frozen_state(*a[:4], *a[7:11]),
+                                   limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
+
+            def without_collection(*args):  # as the wavefront's frozen step (see there)
                 enabled = gc.isenabled()
                 gc.disable()
                 try:
@@ -158,8 +176,8 @@ class Replay:
                     if enabled:
                         gc.enable()
 
-            self._frozen = without_collection
-        return self._frozen
+            self._frozen[name] = without_collection
+        return self._frozen[name]
 
     def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f) -> None:
         """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients."""
@@ -170,8 +188,8 @@ class Replay:
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         dL = dr.detach(dL)
         step, inputs = self._adjoint, (table, lobes)
-        if self.freeze and wf.can_freeze(table, ray) and lobes.key not in self._unfrozen:
-            step, inputs = self.adjoint_step(), wf._frozen_inputs(table, lobes)
+        if self.can_freeze(table, ray) and lobes.key not in self._unfrozen:
+            step, inputs = self._frozen_fn("adjoint"), wf._frozen_inputs(table, lobes)
         below = None  # (δqueue, child links) of the depth below
         for depth in reversed(range(len(levels))):
             queue, root, _ = levels[depth]

@@ -136,9 +136,9 @@ class Lighting:
             return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
 
         # Under the adjoint replay (:mod:`.adjoint`) an area light's strata are unrolled (measured: 3x faster
-        # backward than an evaluated loop on the Cornell box); the loop over many lights and the
-        # transmissive shadow rays stay symbolic with ``max_iterations`` (Dr.Jit reverses a symbolic loop
-        # only with that bound), so that the recorded adjoint step replays them for any data.
+        # backward than an evaluated loop on the Cornell box) and the loop over many lights runs
+        # evaluated (Dr.Jit 1.5 leaks a symbolic variable from its virtual calls in reverse mode); its
+        # iteration count is the table's, so a recorded adjoint step replays it exactly.
         tracked = dr.grad_enabled(si.p)
         if len(table.groups) <= INLINE_LIGHTS:
             # Few lights: each one's code inline, called directly (no virtual call).
@@ -163,11 +163,10 @@ class Lighting:
             side = dr.maximum(dr.gather(mi.UInt32, table.side, k, active), 1)  # masked lanes read 0
             return k + 1, *light(emitter, k, j, side, L, rays)
 
-        eager = table.eager  # (under the replay: symbolic, bounded for reverse mode, as the shadow loop below)
+        eager = table.eager
         _, L, rays = dr.while_loop((mi.UInt32(0), L, rays), lambda k, L, rays: k < table.count, body,
                                    labels=("k", "L", "rays"), label="whitted_lights",
-                                   mode="evaluated" if eager else None,
-                                   max_iterations=table.count if tracked and not eager else None)
+                                   mode="evaluated" if eager or tracked else None)
         return L, rays
 
     def visibility(self, scene, lobes, si, ds, active):

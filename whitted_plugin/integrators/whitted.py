@@ -9,7 +9,7 @@ import mitsuba as mi
 import numpy as np
 
 from .. import settings
-from ..sampling import FrameStats, pattern_for
+from ..sampling import AdaptivePattern, FrameStats, pattern_for
 from . import visibility
 from .adjoint import Replay, TreeOp, attached
 from .film import aov_channel_names, aov_values
@@ -19,7 +19,7 @@ from .glossy import notes as glossy_notes
 from .lights import Lighting, LightTable, build_light_table
 from .lobes import SceneLobes, scene_lobes
 from .motion import Motion, TimeStrata
-from .wavefront import Wavefront
+from .wavefront import TraceResult, Wavefront
 
 log = logging.getLogger("whitted_plugin")
 
@@ -74,6 +74,14 @@ class _Held:
 
     table: LightTable | None = None
     lobes: SceneLobes | None = None
+
+
+def _blank(n: int, aovs) -> TraceResult:
+    """A trace result of ``n`` samples that saw nothing: zero radiance, alpha and rays, zero ``aovs``."""
+    zeros = {"depth": mi.Float, "normal": mi.Vector3f, "albedo": mi.Color3f, "position": mi.Point3f,
+             "uv": mi.Vector3f, "emission": mi.Color3f, "shape_index": mi.Float}
+    return TraceResult(L=dr.zeros(mi.Color3f, n), valid=dr.zeros(mi.Bool, n), rays=dr.zeros(mi.UInt32, n),
+                       **{k: dr.zeros(t, n) if k in aovs else None for k, t in zeros.items()})
 
 
 def define() -> type:
@@ -230,11 +238,18 @@ def define() -> type:
             inputs = attached(params if params is not None else mi.traverse(scene))
             table, lobes = self.light_table(scene), self.scene_lobes(scene)
             self.stats = FrameStats()
+            # The replay differentiates each tree by itself; the trees' values only steer the adaptive
+            # pattern's refinement (the film is linear in the radiance, and only the radiance is
+            # differentiated). Elsewhere the frame's samples carry zero radiance: no primal is traced.
+            primal = isinstance(self.pattern, AdaptivePattern)
 
             def trace(rays, ids, on_depth):
                 ray = mi.Ray3f(rays)
-                with dr.suspend_grad():
-                    result = self.trace(scene, ray, seed, ids, on_depth)
+                if primal:
+                    with dr.suspend_grad():
+                        result = self.trace(scene, ray, seed, ids, on_depth)
+                else:
+                    result = _blank(dr.width(ray), self.config.aovs)
                 trace_args = (scene, table, lobes, ray, ids, seed)
                 if attach is not None:
                     result.L = attach(result.L, trace_args)
