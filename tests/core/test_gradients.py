@@ -78,8 +78,8 @@ def inner(a, b) -> float:
     return float(np.sum(np.array(a * b)))
 
 
-def central_difference(sc: mi.Scene, key: str, v, W, h: float, spp: int = 1) -> float:
-    """(loss(x + h v) - loss(x - h v)) / 2h on the gradient's samples."""
+def central_difference(sc: mi.Scene, key: str, v, W, h: float, spp: int = 1, seed: int = SEED) -> float:
+    """(loss(x + h v) - loss(x - h v)) / 2h on the gradient's samples (those of ``seed``)."""
     params = mi.traverse(sc)
     x0 = type(params[key])(params[key])
 
@@ -87,7 +87,7 @@ def central_difference(sc: mi.Scene, key: str, v, W, h: float, spp: int = 1) -> 
         params[key] = x
         params.update()
         with dr.suspend_grad():
-            image = mi.render(sc, seed=SEED, spp=spp)
+            image = mi.render(sc, seed=seed, spp=spp)
         return float(np.sum(np.array(image, np.float64) * np.array(W, np.float64)))  # float64: no round-off
 
     fd = (f(x0 + h * v) - f(x0 - h * v)) / (2 * h)
@@ -105,6 +105,13 @@ def check(sc, key, v, h, rtol):
 
 
 DIRECTION = mi.Color3f(0.3, -0.5, 0.8)
+
+# The glass sphere's shadow on a floor, seen through shadows that pass transmissive surfaces (the shadow
+# ray's loop runs in every replay); the floor's edges and the shadow's stay put under the glass's colour.
+SHADOWED = {"floor": {"type": "rectangle", "to_world": T().translate([0, -0.7, 0]).rotate([1, 0, 0], -90).scale(3),
+                      "bsdf": whitted_bsdf(diffuse_reflectance=[0.6, 0.5, 0.4])},
+            "glass": GLASS, "light": {**LIGHT, "position": [-0.2, 2.5, 0.2]}}
+TRANSMISSIVE = {"type": "whitted", "max_depth": 6, "shadows": "transmissive"}
 
 
 def test_glass_sphere_eta_matches_finite_differences():
@@ -138,8 +145,9 @@ def test_textured_floor_texels_match_finite_differences():
 
 
 def test_forward_mode_equals_reverse_mode():
-    # Dot-product test: <W, J v> from render_forward equals <J^T W, v> from render_backward.
-    sc = scene({"wall": WALL, "glass": GLASS, "mirror": MIRROR, "light": LIGHT})
+    # Dot-product test: <W, J v> from render_forward equals <J^T W, v> from render_backward (shadows through
+    # transmissive surfaces: the replays' shadow loop, symbolic in reverse mode, evaluated in forward mode).
+    sc = scene({"wall": WALL, "glass": GLASS, "mirror": MIRROR, "light": LIGHT}, TRANSMISSIVE)
     keys = ("glass.bsdf.eta", "mirror.bsdf.reflectivity", "light.position")
     tangents = {"glass.bsdf.eta": mi.Float(1.0), "mirror.bsdf.reflectivity": DIRECTION,
                 "light.position": mi.Point3f(0.3, -0.5, 0.8)}
@@ -176,3 +184,36 @@ def test_diffuse_box_wall_matches_finite_differences_prb_and_direct_projective()
         ref = mi.load_dict({**box, "integrator": {"type": name, "max_depth": 2}})
         r = np.array(gradient(ref, key, W, spp=256)).ravel()
         np.testing.assert_allclose(g, r, rtol=0.015, err_msg=name)
+
+
+def test_optimisation_steps_replay_recorded_kernels_with_exact_gradients():
+    # Each depth's forward, sweep and adjoint steps are recorded once (dr.freeze, AD traversal included) and
+    # replayed: after two Adam steps (a new colour, new seeds), a third step traces no per-depth kernel anew,
+    # and its gradient matches central differences at the new value on the third step's samples.
+    sc = scene(SHADOWED, TRANSMISSIVE)
+    key = "glass.bsdf.transmittance"
+    params = mi.traverse(sc)
+    opt = mi.ad.Adam(lr=0.02)
+    opt[key] = params[key]
+    params.update(opt)
+    W = weights()
+    for step in range(3):
+        dr.set_flag(dr.JitFlag.KernelHistory, True)
+        dr.kernel_history()
+        image = mi.render(sc, params, seed=2 * step + 10, seed_grad=2 * step + 11, spp=1)
+        dr.backward(loss(image, W))
+        g = mi.Color3f(dr.grad(opt[key]))
+        dr.eval(g)
+        modes = [e["recording_mode"] for e in dr.kernel_history() if e["type"] == dr.KernelType.JIT]
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+        if step < 2:
+            opt.step()
+            params.update(opt)
+    assert dr.KernelRecordingMode.Recorded not in modes
+    assert modes.count(dr.KernelRecordingMode.Replayed) >= 10  # 3 depths' steps at least, each a few kernels
+    analytic = inner(g, DIRECTION)
+    dr.disable_grad(params[key])
+    params.update()
+    fd = central_difference(sc, key, DIRECTION, W, 1e-2, seed=2 * 2 + 11)
+    assert abs(fd) > 1e-3
+    assert analytic == pytest.approx(fd, rel=2e-3), (analytic, fd)

@@ -221,9 +221,10 @@ class Replay:
         tangent = None  # the tangents of this depth's queue
         for depth, (queue, root, links) in enumerate(levels):
             deepest = depth + 1 == len(levels)
-            # Evaluated calls: Dr.Jit 1.5 cannot forward-propagate into a symbolic call through the
-            # BSDFs' own arrays (their parameters), which the call captures from outside.
-            with dr.resume_grad(), dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, False):
+            # Evaluated calls and loops: Dr.Jit 1.5 cannot forward-propagate into a symbolic call or loop
+            # through the BSDFs' own arrays (their parameters), which it captures from outside.
+            with (dr.resume_grad(), dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, False),
+                  dr.scoped_set_flag(dr.JitFlag.SymbolicLoops, False)):
                 q = _leaf_queue(Queue, queue)
                 if tangent is not None:
                     for f in FIELDS:
