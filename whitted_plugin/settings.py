@@ -228,6 +228,7 @@ def parse_size_mb(text: str) -> float:
 SHADINGS = ("physical", "classic")
 SHADOWS = ("opaque", "transmissive")
 AA_MODES = ("sampler", "grid", "jitter", "adaptive")
+SCHEDULES = ("auto", "wavefront", "loop")
 AOVS = ("depth", "normal", "albedo", "rays", "position", "uv", "emission", "shape_index")
 
 # Per-ray visibility (:mod:`whitted_plugin.integrators.visibility`): shape ids, as Cycles' object flags.
@@ -316,6 +317,15 @@ SETTINGS: tuple[Setting, ...] = (
             "split, sampler mode seeds each pass anew (statistically the same image).",
             minimum=0.0, above=True, cli="--memory-budget", metavar="SIZE", parse_text=parse_size_mb,
             blender="Memory Budget", soft_max=16384.0),
+    Setting("schedule", "choice", "auto", "How the ray tree is scheduled: depth by depth, or depth first in one loop.",
+            "`wavefront`: one depth of every tree at a time over a compacted queue; `loop`: the eye rays "
+            "and glossy depths as wavefront steps, the deeper rays walked depth first per lane in one "
+            "symbolic loop (falls back to `wavefront`, said once, for holdouts, lights that sample eagerly, "
+            "gradients or a tree too deep for its stack); `auto`: the faster where measured. The image is "
+            "the same bit for bit.",
+            choices=SCHEDULES, cli="--schedule", blender="Tree Schedule",
+            choice_docs=("The faster of the two for this scene", "One depth of every tree at a time",
+                         "Each lane walks its sample's tree depth first")),
     Setting("time_samples", "int", 8, "Motion blur: time strata of the shutter interval in a scene that moves.",
             "Each stratum is one state of the moving shapes (at its midpoint), traced with its share of "
             "every pixel's samples; 1 renders the mid-shutter state. A scene that does not move ignores it.",

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import gc
+import logging
 import weakref
 
 import drjit as dr
@@ -33,7 +34,8 @@ from .lights import LightTable
 from .lobes import DELTA, Node, SceneLobes, has_any
 from .wavefront import TraceResult, Wavefront, _computed, _Level, _next_level, _queue_type
 
-SCHEDULES = ("auto", "wavefront", "loop")
+log = logging.getLogger("whitted_plugin")
+
 # The most stack entries a lane may hold (local memory grows with max_depth x children per hit;
 # max_depth -1 would need thousands): beyond this the wavefront traces the tree.
 MAX_STACK = 64
@@ -57,10 +59,10 @@ def fanout(lobes: SceneLobes) -> int:
 @functools.cache
 def _entry_type(variant: str, glossy: bool, kinds: bool) -> type:
     """A pending child on a lane's stack: its ray, throughput and depth (and, where they matter, its
-    glossy pdf and parent position, and its kind)."""
+    slot, glossy pdf and parent position, and its kind)."""
     fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "depth": mi.UInt32}
-    if glossy:
-        fields |= {"pdf": mi.Float, "ref": mi.Point3f}
+    if glossy:  # glossy children have slots of their own (their random numbers), and MIS weights
+        fields |= {"slot": mi.UInt32, "pdf": mi.Float, "ref": mi.Point3f}
     if kinds:
         fields["kind"] = mi.UInt32
     return type(f"Entry_{variant}{'_glossy' if glossy else ''}{'_kinds' if kinds else ''}", (),
@@ -70,21 +72,40 @@ def _entry_type(variant: str, glossy: bool, kinds: bool) -> type:
 class TreeLoop:
     """Traces the Whitted ray tree with a :class:`.Wavefront`'s step, its generic depths in one loop."""
 
-    def __init__(self, wavefront: Wavefront):
+    def __init__(self, wavefront: Wavefront, schedule: str = "auto"):
         self.wavefront = wavefront
+        self.schedule = schedule  # the ``schedule`` setting: auto, wavefront or loop
         self._frozen = None  # the frozen walk, made on first use
+        self._told: set = set()  # the fallbacks already logged (by reason)
+
+    def tracer(self, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f):
+        """What traces these trees under :attr:`schedule`: this loop, or the wavefront where the schedule
+        is ``wavefront``, where ``auto`` prefers it, or where the loop cannot (said once per reason)."""
+        if self.schedule == "wavefront":
+            return self.wavefront
+        why = self.unsupported(table, lobes, ray)
+        if why is not None:
+            if self.schedule == "loop" and why not in self._told:
+                self._told.add(why)
+                log.info("whitted: schedule 'loop' falls back to the wavefront for %s", why)
+            return self.wavefront
+        return self
 
     def start(self) -> int:
-        """The first depth the loop walks: the first one past the eye rays and the glossy-spawning depths."""
+        """The depth whose step the walk begins with (:meth:`walk`): the last one whose Python-side choices
+        differ from the generic depths' (0, the eye rays, or the last glossy-spawning depth)."""
         glossy = self.wavefront.lighting.glossy
-        s = 1
-        while glossy is not None and glossy.at(s):
-            s += 1
-        return s
+        root = 0
+        while glossy is not None and glossy.at(root + 1):
+            root += 1
+        return root
 
     def capacity(self, lobes: SceneLobes) -> int:
-        """Stack entries a lane needs: each depth below the start leaves at most fanout - 1 siblings."""
-        return max(1, (fanout(lobes) - 1) * (self.wavefront.max_depth - 1 - self.start()))
+        """Stack entries a lane needs: the root's children but one, then fanout - 1 siblings per depth."""
+        wf, root = self.wavefront, self.start()
+        glossy = wf.lighting.glossy
+        at_root = fanout(lobes) + (glossy.count if glossy is not None and glossy.at(root) else 0)
+        return max(1, at_root - 1 + (fanout(lobes) - 1) * max(0, wf.max_depth - 2 - root))
 
     def unsupported(self, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f) -> str | None:
         """Why the loop cannot trace these trees (None: it can): a backend without symbolic loops,
@@ -99,7 +120,7 @@ class TreeLoop:
             return "a light that samples eagerly"
         if lobes.visibility is not None and lobes.visibility.holdout:
             return "holdouts"
-        if self.start() >= self.wavefront.max_depth:
+        if self.start() + 1 >= self.wavefront.max_depth:
             return "no depth past the eye rays and the glossy depths"
         if self.capacity(lobes) > MAX_STACK:
             return f"a stack of {self.capacity(lobes)} entries (max_depth {self.wavefront.max_depth})"
@@ -108,7 +129,8 @@ class TreeLoop:
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
         """As :meth:`.Wavefront.trace` (same arguments, the same image bit for bit), for trees that
-        :meth:`unsupported` accepts: the wavefront's steps up to :meth:`start`, then the loop."""
+        :meth:`unsupported` accepts: the wavefront's steps before :meth:`start`, then :meth:`walk`, one
+        kernel from the start's step to the leaves (recorded once and replayed where the step may be)."""
         wf = self.wavefront
         n = dr.width(ray)
         seed = dr.opaque(mi.UInt32, seed)
@@ -119,15 +141,13 @@ class TreeLoop:
         frozen = wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen
         step, args_in = (wf.frozen_step(), wf._frozen_inputs(table, lobes)) if frozen else (wf.step, (table, lobes))
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
-        start = self.start()
+        eye = (ray.maxt, ray.time, ray.wavelengths)
         levels: list[_Level] = []
         first_hit = None
-        for depth in range(start):
-            eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
+        for depth in range(self.start()):  # the glossy-spawning depths before the walk's
             contrib, cast, parts, hits, _ = step(scene, *args_in, queue, seed, dr.opaque(mi.UInt32, depth),
-                                                 wf.phase(depth), False, eye, index_table)
-            if depth == 0:
-                first_hit = hits
+                                                 wf.phase(depth), False, eye if depth == 0 else None, index_table)
+            first_hit = hits if depth == 0 else first_hit
             queue, links = _next_level(parts, Queue)
             levels.append(_Level(contrib, cast, links))
             del parts
@@ -137,8 +157,10 @@ class TreeLoop:
                 break
         if queue is not None:
             walk = self.frozen_walk() if frozen else self.walk
-            L, rays = walk(scene, *args_in, queue, seed, start)
-            dr.eval(L, rays)
+            L, rays, hits = walk(scene, *args_in, queue, seed, self.start(), eye if not levels else None,
+                                 index_table)
+            dr.eval(L, rays, hits)
+            first_hit = hits if not levels else first_hit
             levels.append(_Level(L, rays, []))
         if progress is not None:
             progress(1.0)
@@ -163,8 +185,8 @@ class TreeLoop:
         if self._frozen is None:
             ref = weakref.ref(self)
             frozen = dr.freeze(lambda *args: _computed(ref().walk(*args), args[3].slot),
-                               state_fn=lambda scene, table, lobes, queue, seed, start: ref().wavefront.frozen_state(
-                                   scene, table, lobes, queue, seed, None, start, False),
+                               state_fn=lambda scene, table, lobes, queue, seed, root, *rest: ref().wavefront.frozen_state(
+                                   scene, table, lobes, queue, seed, None, root, False),
                                limit=8, warn_after=8)
 
             def without_collection(*args):
@@ -179,8 +201,11 @@ class TreeLoop:
             self._frozen = without_collection
         return self._frozen
 
-    def walk(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, start: int):
-        """The totals (radiance, rays cast) of the subtrees rooted at ``queue``'s rays, of depth ``start``."""
+    def walk(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, root: int,
+             eye=None, index_table: mi.Float | None = None):
+        """The trees below ``queue``'s rays, of depth ``root`` (eye rays: ``eye``, as :meth:`.Wavefront.step`
+        takes it): the root's step, then one symbolic loop over the deeper rays, unevaluated. Returns
+        each root's total radiance and rays cast, and the step's first-hit values (None past depth 0)."""
         wf = self.wavefront
         n = dr.width(queue.o)
         vis = lobes.visibility
@@ -188,11 +213,32 @@ class TreeLoop:
         glossy = wf.lighting.glossy is not None
         Queue = _queue_type(mi.variant(), kinds)
         Entry = _entry_type(mi.variant(), glossy, kinds)
-        level = wf.phase(start)
+        level = wf.phase(root + 1)
         k_max = fanout(lobes)
         stack = dr.alloc_local(Entry, self.capacity(lobes))
-        acc = dr.alloc_local(mi.Color3f, wf.max_depth - start)
-        slot = queue.slot
+        acc = dr.alloc_local(mi.Color3f, wf.max_depth - root)
+
+        def entry(ray, depth, slot) -> Entry:
+            e = Entry()
+            e.o, e.d, e.beta, e.depth = ray.o, ray.d, ray.beta, depth
+            if glossy:
+                e.slot, e.pdf, e.ref = slot, ray.pdf, ray.ref
+            if kinds:
+                e.kind = ray.kind
+            return e
+
+        def branch(parts, depth, nxt, sp, stack):
+            """The first live child of ``parts`` (else ``nxt``), the later live ones pushed in reverse, so
+            that they come back in order."""
+            found = dr.zeros(mi.Bool, n)
+            deeper = depth + 1 < wf.max_depth
+            for live, child in reversed(parts):
+                live &= deeper
+                stack.write(nxt, sp, live & found)
+                sp += dr.select(live & found, 1, 0)
+                nxt = dr.select(live, entry(child, depth + 1, child.slot), nxt)
+                found |= live
+            return nxt, found, sp, stack
 
         def fold(acc, run, r, e):
             """acc[k - 1] += acc[k] for k = r .. e, deepest first (``run`` is acc[r])."""
@@ -204,50 +250,30 @@ class TreeLoop:
             acc, run, _ = dr.while_loop((acc, run, r), lambda acc, run, k: k >= e, body, label="whitted_tree_fold")
             return acc, run
 
-        def body(ray, depth, sp, stack, acc, L, rays, active):
+        def body(ray, sp, stack, acc, L, rays, active):
+            slot = ray.slot if glossy else queue.slot
             q = Queue(ray.o, ray.d, ray.beta, slot, ray.pdf if glossy else None, ray.ref if glossy else None,
                       ray.kind if kinds else None)
-            contrib, cast, parts, _, _ = wf.step(scene, table, lobes, q, seed, depth, level, False, evaluate=False)
+            contrib, cast, parts, _, _ = wf.step(scene, table, lobes, q, seed, ray.depth, level, False, evaluate=False)
             if len(parts) > k_max:
                 raise RuntimeError(f"whitted: a hit spawned {len(parts)} children, the stack counted {k_max}")
             rays += cast
-            r = depth - start
+            r = ray.depth - root
             acc.write(contrib, r)
-            deeper = depth + 1 < wf.max_depth
-            # The first live child is walked next; the later ones are pushed in reverse, so that
-            # they come back in order.
-            nxt = ray
-            found = dr.zeros(mi.Bool, n)
-            for live, child in reversed(parts):
-                live &= deeper
-                stack.write(nxt, sp, live & found)
-                sp += dr.select(live & found, 1, 0)
-                entry = Entry()
-                entry.o, entry.d, entry.beta, entry.depth = child.o, child.d, child.beta, depth + 1
-                if glossy:
-                    entry.pdf, entry.ref = child.pdf, child.ref
-                if kinds:
-                    entry.kind = child.kind
-                nxt = dr.select(live, entry, nxt)
-                found |= live
+            nxt, found, sp, stack = branch(parts, ray.depth, ray, sp, stack)
             popped = ~found & (sp > 0)
             sp -= dr.select(popped, 1, 0)
-            top = stack.read(dr.select(popped, sp, 0), popped)
-            nxt = dr.select(popped, top, nxt)
+            nxt = dr.select(popped, stack.read(dr.select(popped, sp, 0), popped), nxt)
             more = found | popped
-            e = dr.select(more, nxt.depth - start, 0)
-            acc, run = fold(acc, contrib, r, dr.maximum(e, 1))
-            L = dr.select(more, L, run)
-            ray = dr.select(more, nxt, ray)
-            return ray, dr.select(more, nxt.depth, depth), sp, stack, acc, L, rays, more
+            acc, run = fold(acc, contrib, r, dr.maximum(dr.select(more, nxt.depth - root, 0), 1))
+            return nxt, sp, stack, acc, dr.select(more, L, run), rays, more
 
-        first = Entry()
-        first.o, first.d, first.beta, first.depth = queue.o, queue.d, queue.beta, dr.full(mi.UInt32, start, n)
-        if glossy:
-            first.pdf, first.ref = queue.pdf, queue.ref
-        if kinds:
-            first.kind = queue.kind
-        state = (first, first.depth, dr.zeros(mi.UInt32, n), stack, acc, dr.zeros(mi.Color3f, n),
-                 dr.zeros(mi.UInt32, n), dr.full(mi.Bool, True, n))
-        *_, L, rays, _ = dr.while_loop(state, lambda *s: s[-1], body, label="whitted_tree_loop")
-        return L, rays
+        depth = dr.opaque(mi.UInt32, root)
+        contrib, rays, parts, hits, _ = wf.step(scene, table, lobes, queue, seed, depth, wf.phase(root), False, eye,
+                                                index_table, evaluate=False)
+        acc.write(contrib, 0)
+        here = entry(queue, dr.full(mi.UInt32, root, n), queue.slot)
+        nxt, found, sp, stack = branch(parts, here.depth, here, dr.zeros(mi.UInt32, n), stack)
+        state = (nxt, sp, stack, acc, mi.Color3f(contrib), rays, found)
+        _, _, _, _, L, rays, _ = dr.while_loop(state, lambda *s: s[-1], body, label="whitted_tree_loop")
+        return L, rays, hits

@@ -19,6 +19,7 @@ from .glossy import notes as glossy_notes
 from .lights import Lighting, LightTable, build_light_table
 from .lobes import SceneLobes, scene_lobes
 from .motion import Motion, TimeStrata
+from .tree_loop import TreeLoop
 from .wavefront import Wavefront
 
 log = logging.getLogger("whitted_plugin")
@@ -93,6 +94,7 @@ def define() -> type:
                             c.min_weight)
             lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8), glossy=glossy)
             self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
+            self.tree = TreeLoop(self.wavefront, c.schedule)  # the scheduler of the trees (schedule)
             self._held = _Held()  # the scene's light table and lobes
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
@@ -157,8 +159,8 @@ def define() -> type:
             ``ids`` key each tree's random numbers (default: the lane index); ``progress(fraction)``,
             when given, is called after each depth of the tree.
             """
-            return self.wavefront.trace(scene, self.light_table(scene), self.scene_lobes(scene), ray, seed, ids,
-                                        progress)
+            table, lobes = self.light_table(scene), self.scene_lobes(scene)
+            return self.tree.tracer(table, lobes, ray).trace(scene, table, lobes, ray, seed, ids, progress)
 
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True, progress=None):
             """Render the frame (Mitsuba's ``Integrator.render``, plus ``progress(fraction) -> stop?``).
