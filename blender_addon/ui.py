@@ -136,6 +136,7 @@ class WHITTED_RENDER_PT_performance(WhittedButtonsPanel, bpy.types.Panel):
         s = context.scene.whitted
         layout.prop(s, "backend")
         layout.prop(s, "memory_budget")
+        layout.prop(s, "schedule")
         problem = backend.problem(s.backend)
         if problem:
             layout.label(text=problem, icon="ERROR")

@@ -52,6 +52,7 @@ def test_every_setting_reaches_the_integrator_from_a_dict_and_from_xml():
               "area_samples": 4, "hide_emitters": True, "min_weight": 0.01, "aovs": ("depth", "rays"), "aa": "jitter",
               "aa_grid": 2, "aa_threshold": (0.5, 0.5, 0.5), "aa_max_level": 2, "memory_budget": 64.0}
     values["time_samples"] = 4
+    values["schedule"] = "wavefront"
     values["glossy_depth"], values["glossy_samples"] = 1, 9
     values.update(hide_camera=("ball", "floor"), hide_reflection=("ball",), hide_transmission=("glass",),
                   hide_shadow=("a b",), holdout=("c",))

@@ -184,9 +184,10 @@ class TreeLoop:
         runs, for the reason given there."""
         if self._frozen is None:
             ref = weakref.ref(self)
-            frozen = dr.freeze(lambda *args: _computed(ref().walk(*args), args[3].slot),
-                               state_fn=lambda scene, table, lobes, queue, seed, root, *rest: ref().wavefront.frozen_state(
-                                   scene, table, lobes, queue, seed, None, root, False),
+            def state(scene, table, lobes, queue, seed, root, *rest):
+                return ref().wavefront.frozen_state(scene, table, lobes, queue, seed, None, root, False)
+
+            frozen = dr.freeze(lambda *args: _computed(ref().walk(*args), args[3].slot), state_fn=state,
                                limit=8, warn_after=8)
 
             def without_collection(*args):
