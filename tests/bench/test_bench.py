@@ -24,7 +24,7 @@ SIZES = dict(mode="test", repeats=1, limit_repeats=1, throughput_res=64, through
              triangles=[1_000, 4_000], triangle_res=32, triangle_spp=1, depths=[1, 2], depth_res=32, depth_spp=1,
              latency_res=32, latency_spp=1, adaptive_res=32, memory=(64, 48, 1), fixed_sizes=[16, 32],
              fixed_ratio_points=[[32, 1]], fixed_own_res=32, fixed_small_res=16, fixed_live_counts=[1, 2],
-             gradient_res=32, gradient_memory=(32, 32, 1))
+             gradient_res=32, gradient_memory=(32, 32, 1), schedule_points=[["classic", 16, 1]])
 WARM_RUNS = 1  # fresh processes on the filled kernel cache (the bench's default is 3)
 BENCH = f"""
 import dataclasses, functools, sys
@@ -293,6 +293,17 @@ def test_fixed_cost_fits_its_points_and_counts_the_rays_it_replays(quick):
         1e3 * o["shadow_share_of_frame"] * o["frame_ms"] / 1e3)
     assert [x["scenes"] for x in f["live_scenes"]["rows"]] == SIZES["fixed_live_counts"]
     assert f["warm_small"]["kernels_launched"] > 0
+
+
+def test_the_schedules_item_renders_both_schedules_bit_identical_with_the_same_rays(quick):
+    r, j, _ = quick
+    rows = j["schedule"]["rows"]
+    assert [[x["scene"], x["resolution"], x["spp"]] for x in rows] == SIZES["schedule_points"]
+    for x in rows:
+        assert x["identical"] and x["wavefront"]["rays"] == x["loop"]["rays"] > x["resolution"] ** 2
+        assert x["loop"]["kernels_launched"] < x["wavefront"]["kernels_launched"]
+        assert x["loop_speedup"] == pytest.approx(x["wavefront"]["median_ms"] / x["loop"]["median_ms"])
+    assert "== tree schedules" in r.stdout
 
 
 def test_plots_are_pngs(quick):

@@ -117,10 +117,13 @@ def _recorded_rays(scene: mi.Scene) -> list:
         return queue, links
 
     wavefront.Wavefront.trace, wavefront._next_level = on_trace, on_level
+    tree = scene.integrator().tree  # the depths are the wavefront's queues, whichever schedule renders the frame
+    schedule, tree.schedule = tree.schedule, "wavefront"
     try:
         render(scene, 1, seed=0)
     finally:
         wavefront.Wavefront.trace, wavefront._next_level = trace, next_level
+        tree.schedule = schedule
     dr.eval(depths)
     return depths
 

@@ -274,6 +274,13 @@ def table(r: dict) -> str:
         for name, value in glossy_rows(g):
             row(name, value)
 
+    if r.get("schedule"):
+        from .schedule import table_rows as schedule_rows
+
+        head("tree schedules: wavefront against loop (median ms, rays/s against ray_intersect, best runs)")
+        for name, value in schedule_rows(r["schedule"]):
+            row(name, value)
+
     head("targets")
     for tg in r["targets"]:
         row(tg["target"], f"{tg['shown']}: {_verdict(tg['met'])}")

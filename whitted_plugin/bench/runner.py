@@ -21,6 +21,7 @@ from . import (
     limit,
     memory,
     scaling,
+    schedule,
     throughput,
     vs_path,
 )
@@ -68,6 +69,7 @@ class Config:
     fixed_own_res: int = 512  # the frame against its own rays
     fixed_small_res: int = fixed_cost.SMALL  # the warm small frame, and with other scenes alive
     fixed_live_counts: list[int] = field(default_factory=lambda: list(fixed_cost.LIVE_COUNTS))
+    schedule_points: list[tuple[str, int, int]] = field(default_factory=lambda: list(schedule.POINTS))  # the schedules
     gradient_res: int = 256  # derivatives: backward against forward and prb (square, 1 spp)
     gradient_memory: tuple[int, int, int] = gradients.FULL  # ... and the backward's peak memory (max_depth 8)
 
@@ -84,7 +86,8 @@ QUICK = Config("quick", repeats=2, limit_repeats=2, throughput_res=512, throughp
                triangles=[1_000, 10_000, 100_000, 1_000_000], triangle_res=256, triangle_spp=1,
                depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4),
                instancer_counts=[700, 7_000], fixed_sizes=[64, 128, 256], fixed_ratio_points=[(512, 1)],
-               gradient_res=128, gradient_memory=(256, 256, 1))
+               gradient_res=128, gradient_memory=(256, 256, 1),
+               schedule_points=[("classic", 64, 1), ("classic", 512, 1), ("cornell", 128, 1)])
 FULL = replace(FULL, adaptive_more=[256, 1024])  # the other sizes (1024^2: a 16x16 reference, a minute)
 FULL = replace(FULL, blender_export=True)  # item 9: a Blender process of its own, the full mode only
 FULL = replace(FULL, farm_frames=24)  # item 8 starts two local clusters (about a minute): the full mode only
@@ -149,6 +152,7 @@ def run(config: Config, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     if c.glossy_res[0]:
         r["glossy"] = _step(log, "glossy rays", glossy.measure, c.glossy_res, c.glossy_ref_spp, c.repeats,
                             [4, 16, 64], log)
+    r["schedule"] = _step(log, "tree schedules", schedule.measure, c.schedule_points, c.repeats)
     r["gradients"] = _step(log, "derivatives", gradients.measure, c.gradient_res, 1, c.repeats, c.gradient_memory)
     r["seconds"] = time.perf_counter() - t0
     r["targets"] = targets(r)
