@@ -95,3 +95,15 @@ def test_the_wavefront_traces_what_the_loop_cannot_and_the_loop_schedule_says_so
     assert not takes_the_loop(scene)
     scene.integrator().tree.schedule = "wavefront"
     assert np.array_equal(first, np.array(mi.render(scene, seed=1)))
+
+
+def test_rough_surfaces_without_delta_lobes_fit_their_glossy_rays_on_the_stack():
+    # No mirror, glass or cut-out: every pending child is a glossy ray of the walk's first step.
+    rough = {"glass": {"type": "sphere", "center": [-0.7, 0.8, -0.3], "radius": 0.8,
+                       "bsdf": {"type": "roughdielectric", "alpha": 0.3}},
+             "veil": {"type": "sphere", "radius": 0.01, "bsdf": {"type": "diffuse"}}}
+    scene = veiled_scene({"glossy_depth": 2, "glossy_samples": 4, "area_samples": 1, "max_depth": 5}, res=12,
+                         extra=rough)
+    integrator = scene.integrator()
+    assert integrator.tree.capacity(integrator.scene_lobes(scene)) >= integrator.wavefront.lighting.glossy.count - 1
+    assert_same(scene)

@@ -105,7 +105,7 @@ class TreeLoop:
         wf, root = self.wavefront, self.start()
         glossy = wf.lighting.glossy
         at_root = fanout(lobes) + (glossy.count if glossy is not None and glossy.at(root) else 0)
-        return max(1, at_root - 1 + (fanout(lobes) - 1) * max(0, wf.max_depth - 2 - root))
+        return max(1, max(0, at_root - 1) + max(0, fanout(lobes) - 1) * max(0, wf.max_depth - 2 - root))
 
     def unsupported(self, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f) -> str | None:
         """Why the loop cannot trace these trees (None: it can): a backend without symbolic loops,
