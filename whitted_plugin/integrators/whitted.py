@@ -37,8 +37,10 @@ traced with their weights, with no Russian roulette and no random lobe choice; e
 sampled at every shaded point. Delta lobes (mirrors, dielectrics, cut-outs) spawn rays; smooth
 lobes are lit by shadow rays, and the rough (glossy) lobes of the first ``glossy_depth`` hits also
 spawn ``glossy_samples`` stratified rays, combined with the shadow rays by multiple importance
-sampling (:mod:`whitted_plugin.integrators.glossy`). The tree is traced breadth first over a compacted queue of live
-rays, so only live branches cost time.
+sampling (:mod:`whitted_plugin.integrators.glossy`). Only live branches cost time: by default
+(``schedule``) each lane walks its sample's tree depth first in one symbolic loop
+(:mod:`whitted_plugin.integrators.tree_loop`), else the tree is traced breadth first over a compacted
+queue of live rays; both give the same image bit for bit.
 
 ``render()`` renders through the sampling pattern of ``aa`` (:mod:`whitted_plugin.sampling`) and
 also takes ``progress(fraction) -> stop?``; ``sample()`` (what Mitsuba's ``aov``, ``moment`` and
