@@ -321,11 +321,12 @@ SETTINGS: tuple[Setting, ...] = (
             "`wavefront`: one depth of every tree at a time over a compacted queue; `loop`: the eye rays "
             "and glossy depths as wavefront steps, the deeper rays walked depth first per lane in one "
             "symbolic loop (falls back to `wavefront`, said once, for holdouts, lights that sample eagerly, "
-            "gradients or a tree too deep for its stack); `auto`: the faster where measured. The image is "
-            "the same bit for bit.",
+            "gradients or a tree too deep for its stack); `auto`: the loop wherever it can trace the scene "
+            "(it measured faster on every scene tried), else the wavefront, quietly. The image is the same "
+            "bit for bit.",
             choices=SCHEDULES, cli="--schedule", blender="Tree Schedule",
-            choice_docs=("The faster of the two for this scene", "One depth of every tree at a time",
-                         "Each lane walks its sample's tree depth first")),
+            choice_docs=("The loop where it can trace the scene, else the wavefront",
+                         "One depth of every tree at a time", "Each lane walks its sample's tree depth first")),
     Setting("time_samples", "int", 8, "Motion blur: time strata of the shutter interval in a scene that moves.",
             "Each stratum is one state of the moving shapes (at its midpoint), traced with its share of "
             "every pixel's samples; 1 renders the mid-shutter state. A scene that does not move ignores it.",
