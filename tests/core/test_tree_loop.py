@@ -79,7 +79,7 @@ def test_the_loop_renders_cut_outs_area_lights_hidden_shapes_and_glossy_rays_bit
     # sphere spawns glossy rays at depths 0 and 1, so the walk begins with depth 1's step.
     scene = veiled_scene({"glossy_depth": 2, "glossy_samples": 4, "area_samples": 4, "max_depth": 6,
                           "hide_reflection": "glass"})
-    assert scene.integrator().tree.start() == 1
+    assert scene.integrator().tree.root_depth() == 1
     assert_same(scene)
 
 

@@ -1,14 +1,13 @@
 """The ray tree walked depth first, one sample's subtree per lane, in one symbolic loop.
 
 The breadth-first wavefront (:mod:`.wavefront`) pays per depth: a compaction that reads the
-queue's size back, a kernel launch, and the bottom-up gathers. Here the depths that need the
-wavefront's Python-side choices (the eye rays with their first-hit values, the glossy-spawning
-hits) still run as wavefront steps; from the first generic depth on, each lane of one
-``dr.while_loop`` takes one live ray of that depth and walks its subtree depth first, with
-:meth:`.Wavefront.step` (unevaluated) as the loop body at a per-lane depth. The pending children
-wait on a per-lane stack in local memory (``dr.alloc_local``): a hit continues with its first
-live child and pushes the others, in reverse, so that they come back in the order the wavefront
-lists them; a leaf pops the next one.
+queue's size back, kernel launches, and the bottom-up gathers. Here only the glossy-spawning depths
+before the last one (none without glossy rays) stay wavefront steps. From the *root depth* on (the eye
+rays', or the last glossy-spawning depth's), each lane takes one ray of that depth: its own step, then
+one ``dr.while_loop`` that walks its subtree depth first with :meth:`.Wavefront.step` (unevaluated) as
+the body at a per-lane depth, all in one kernel. The pending children wait on a per-lane stack in
+local memory (``dr.alloc_local``): a hit continues with its first live child and pushes the others,
+in reverse, so that they come back in the order the wavefront lists them; a leaf pops the next one.
 
 The sums are the wavefront's, bit for bit: a node's total is ``((contrib + L(c1)) + L(c2)) + ...``
 over its live children in order. A per-depth accumulator ``acc[r]`` holds the open node of
@@ -91,7 +90,7 @@ class TreeLoop:
             return self.wavefront
         return self
 
-    def start(self) -> int:
+    def root_depth(self) -> int:
         """The depth whose step the walk begins with (:meth:`walk`): the last one whose Python-side choices
         differ from the generic depths' (0, the eye rays, or the last glossy-spawning depth)."""
         glossy = self.wavefront.lighting.glossy
@@ -102,7 +101,7 @@ class TreeLoop:
 
     def capacity(self, lobes: SceneLobes) -> int:
         """Stack entries a lane needs: the root's children but one, then fanout - 1 siblings per depth."""
-        wf, root = self.wavefront, self.start()
+        wf, root = self.wavefront, self.root_depth()
         glossy = wf.lighting.glossy
         at_root = fanout(lobes) + (glossy.count if glossy is not None and glossy.at(root) else 0)
         return max(1, max(0, at_root - 1) + max(0, fanout(lobes) - 1) * max(0, wf.max_depth - 2 - root))
@@ -120,7 +119,7 @@ class TreeLoop:
             return "a light that samples eagerly"
         if lobes.visibility is not None and lobes.visibility.holdout:
             return "holdouts"
-        if self.start() + 1 >= self.wavefront.max_depth:
+        if self.root_depth() + 1 >= self.wavefront.max_depth:
             return "no depth past the eye rays and the glossy depths"
         if self.capacity(lobes) > MAX_STACK:
             return f"a stack of {self.capacity(lobes)} entries (max_depth {self.wavefront.max_depth})"
@@ -129,8 +128,24 @@ class TreeLoop:
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
         """As :meth:`.Wavefront.trace` (same arguments, the same image bit for bit), for trees that
-        :meth:`unsupported` accepts: the wavefront's steps before :meth:`start`, then :meth:`walk`, one
-        kernel from the start's step to the leaves (recorded once and replayed where the step may be)."""
+        :meth:`unsupported` accepts: the wavefront's steps before :meth:`root_depth`, then :meth:`walk`, one
+        kernel from the root depth's step to the leaves (recorded once and replayed where the step may be)."""
+        wf = self.wavefront
+        frozen = wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen
+        try:
+            return self._trace(scene, table, lobes, ray, seed, ids, progress, frozen)
+        except RuntimeError as e:
+            if not frozen or "record" not in str(e):
+                raise
+            # As in Wavefront.trace: a scene whose arrays a recording cannot take is traced anew at
+            # every frame (same image, slower small frames). Said once per scene, as info.
+            log.info("whitted: the tree walk cannot be recorded for this scene (%s); tracing it anew instead",
+                     str(e).splitlines()[0][:160])
+            wf._unfrozen.add(lobes.key)
+            return self._trace(scene, table, lobes, ray, seed, ids, progress, False)
+
+    def _trace(self, scene, table, lobes, ray, seed, ids, progress, frozen: bool) -> TraceResult:
+        """:meth:`trace`, with the recorded step and walk where ``frozen``."""
         wf = self.wavefront
         n = dr.width(ray)
         seed = dr.opaque(mi.UInt32, seed)
@@ -138,13 +153,12 @@ class TreeLoop:
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
         slot = dr.arange(mi.UInt32, n) if ids is None else mi.UInt32(ids)
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
-        frozen = wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen
         step, args_in = (wf.frozen_step(), wf._frozen_inputs(table, lobes)) if frozen else (wf.step, (table, lobes))
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         eye = (ray.maxt, ray.time, ray.wavelengths)
         levels: list[_Level] = []
         first_hit = None
-        for depth in range(self.start()):  # the glossy-spawning depths before the walk's
+        for depth in range(self.root_depth()):  # the glossy-spawning depths before the walk's
             contrib, cast, parts, hits, _ = step(scene, *args_in, queue, seed, dr.opaque(mi.UInt32, depth),
                                                  wf.phase(depth), False, eye if depth == 0 else None, index_table)
             first_hit = hits if depth == 0 else first_hit
@@ -157,7 +171,7 @@ class TreeLoop:
                 break
         if queue is not None:
             walk = self.frozen_walk() if frozen else self.walk
-            L, rays, hits = walk(scene, *args_in, queue, seed, self.start(), eye if not levels else None,
+            L, rays, hits = walk(scene, *args_in, queue, seed, self.root_depth(), eye if not levels else None,
                                  index_table)
             dr.eval(L, rays, hits)
             first_hit = hits if not levels else first_hit
@@ -184,6 +198,7 @@ class TreeLoop:
         runs, for the reason given there."""
         if self._frozen is None:
             ref = weakref.ref(self)
+
             def state(scene, table, lobes, queue, seed, root, *rest):
                 return ref().wavefront.frozen_state(scene, table, lobes, queue, seed, None, root, False)
 
@@ -216,7 +231,8 @@ class TreeLoop:
         Entry = _entry_type(mi.variant(), glossy, kinds)
         level = wf.phase(root + 1)
         k_max = fanout(lobes)
-        stack = dr.alloc_local(Entry, self.capacity(lobes))
+        cap = self.capacity(lobes)
+        stack = dr.alloc_local(Entry, cap)
         acc = dr.alloc_local(mi.Color3f, wf.max_depth - root)
 
         def entry(ray, depth, slot) -> Entry:
@@ -235,8 +251,9 @@ class TreeLoop:
             deeper = depth + 1 < wf.max_depth
             for live, child in reversed(parts):
                 live &= deeper
-                stack.write(nxt, sp, live & found)
-                sp += dr.select(live & found, 1, 0)
+                push = live & found & (sp < cap)  # (cap bounds it already: a guard against a miscount)
+                stack.write(nxt, sp, push)
+                sp += dr.select(push, 1, 0)
                 nxt = dr.select(live, entry(child, depth + 1, child.slot), nxt)
                 found |= live
             return nxt, found, sp, stack
