@@ -19,6 +19,7 @@ from .glossy import notes as glossy_notes
 from .lights import Lighting, LightTable, build_light_table
 from .lobes import SceneLobes, scene_lobes
 from .motion import Motion, TimeStrata
+from .tree_loop import TreeLoop
 from .wavefront import Wavefront
 
 log = logging.getLogger("whitted_plugin")
@@ -36,8 +37,10 @@ traced with their weights, with no Russian roulette and no random lobe choice; e
 sampled at every shaded point. Delta lobes (mirrors, dielectrics, cut-outs) spawn rays; smooth
 lobes are lit by shadow rays, and the rough (glossy) lobes of the first ``glossy_depth`` hits also
 spawn ``glossy_samples`` stratified rays, combined with the shadow rays by multiple importance
-sampling (:mod:`whitted_plugin.integrators.glossy`). The tree is traced breadth first over a compacted queue of live
-rays, so only live branches cost time.
+sampling (:mod:`whitted_plugin.integrators.glossy`). Only live branches cost time: by default
+(``schedule``) each lane walks its sample's tree depth first in one symbolic loop
+(:mod:`whitted_plugin.integrators.tree_loop`), else the tree is traced breadth first over a compacted
+queue of live rays; both give the same image bit for bit.
 
 ``render()`` renders through the sampling pattern of ``aa`` (:mod:`whitted_plugin.sampling`) and
 also takes ``progress(fraction) -> stop?``; ``sample()`` (what Mitsuba's ``aov``, ``moment`` and
@@ -93,6 +96,7 @@ def define() -> type:
                             c.min_weight)
             lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8), glossy=glossy)
             self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
+            self.tree = TreeLoop(self.wavefront, c.schedule)  # the scheduler of the trees (schedule)
             self._held = _Held()  # the scene's light table and lobes
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
@@ -157,8 +161,8 @@ def define() -> type:
             ``ids`` key each tree's random numbers (default: the lane index); ``progress(fraction)``,
             when given, is called after each depth of the tree.
             """
-            return self.wavefront.trace(scene, self.light_table(scene), self.scene_lobes(scene), ray, seed, ids,
-                                        progress)
+            table, lobes = self.light_table(scene), self.scene_lobes(scene)
+            return self.tree.tracer(table, lobes, ray).trace(scene, table, lobes, ray, seed, ids, progress)
 
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True, progress=None):
             """Render the frame (Mitsuba's ``Integrator.render``, plus ``progress(fraction) -> stop?``).
