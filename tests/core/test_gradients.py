@@ -217,3 +217,20 @@ def test_optimisation_steps_replay_recorded_kernels_with_exact_gradients():
     fd = central_difference(sc, key, DIRECTION, W, 1e-2, seed=2 * 2 + 11)
     assert abs(fd) > 1e-3
     assert analytic == pytest.approx(fd, rel=2e-3), (analytic, fd)
+
+
+def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
+    # The glass moves sideways during the shutter (3 time strata): each stratum's trees are replayed in
+    # that stratum's scene state. The silhouette sweeps the frame but does not move with the parameters.
+    from whitted_plugin.integrators.motion import Motion, Track, attach
+
+    def placed(x: float) -> np.ndarray:
+        m = np.diag([0.7, 0.7, 0.7, 1.0])
+        m[0, 3] = x
+        return m
+
+    sc = scene({"wall": WALL, "glass": GLASS, "light": LIGHT}, {"type": "whitted", "max_depth": 6, "time_samples": 3})
+    attach(sc, Motion([Track("glass.to_world", [0, 1], [placed(-0.8), placed(-0.2)])]))
+    # Measured: 1.1e-5 and 6.3e-4.
+    check(sc, "glass.bsdf.transmittance", DIRECTION, 1e-2, 2e-3)
+    check(sc, "glass.bsdf.eta", mi.Float(1.0), 1e-3, 5e-3)

@@ -87,7 +87,7 @@ class Replay:
         return self.wavefront.step(scene, table, lobes, queue, seed, depth, level, False, eye, index_table,
                                    evaluate=False)[2]
 
-    def _levels(self, scene, table, lobes, ray, ids, seed):
+    def _levels(self, scene, table, lobes, ray, ids, seed, freeze: bool):
         """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
         child links (recorded and replayed, :meth:`_frozen_fn`, where the forward's step may be)."""
         wf = self.wavefront
@@ -99,7 +99,7 @@ class Replay:
         root = dr.arange(mi.UInt32, n)
         levels = []
         children, inputs = self._children, (table, lobes)
-        if self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
+        if freeze and self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
             children, inputs = self._frozen_fn("children"), wf._frozen_inputs(table, lobes)
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         with dr.suspend_grad():
@@ -179,16 +179,17 @@ class Replay:
             self._frozen[name] = without_collection
         return self._frozen[name]
 
-    def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f) -> None:
-        """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients."""
+    def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f, freeze: bool = True) -> None:
+        """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients;
+        ``freeze``: replay recorded steps where :meth:`can_freeze` allows (else trace every depth)."""
         wf = self.wavefront
         seed = dr.opaque(mi.UInt32, seed)
         ray = dr.detach(ray)
-        _, levels = self._levels(scene, table, lobes, ray, ids, seed)
+        _, levels = self._levels(scene, table, lobes, ray, ids, seed, freeze)
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         dL = dr.detach(dL)
         step, inputs = self._adjoint, (table, lobes)
-        if self.can_freeze(table, ray) and lobes.key not in self._unfrozen:
+        if freeze and self.can_freeze(table, ray) and lobes.key not in self._unfrozen:
             step, inputs = self._frozen_fn("adjoint"), wf._frozen_inputs(table, lobes)
         below = None  # (δqueue, child links) of the depth below
         for depth in reversed(range(len(levels))):
@@ -216,7 +217,7 @@ class Replay:
         """The tangent of each tree's radiance, from the tangents set on the scene parameters."""
         seed = dr.opaque(mi.UInt32, seed)
         ray = dr.detach(ray)
-        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
+        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed, True)
         dL = dr.zeros(mi.Color3f, dr.width(ray))
         tangent = None  # the tangents of this depth's queue
         for depth, (queue, root, links) in enumerate(levels):
@@ -248,8 +249,9 @@ class Replay:
 class TreeOp(dr.CustomOp):
     """A batch's radiance as a function of the scene parameters (``params``: the attached ones)."""
 
-    def eval(self, replay: Replay, trace_args: tuple, L: mi.Color3f, params: dict):
-        self.replay, self.trace_args = replay, trace_args
+    def eval(self, replay: Replay, trace_args: tuple, L: mi.Color3f, params: dict, state=None):
+        # ``state``: (time strata, the batch's stratum) in a moving scene, else None
+        self.replay, self.trace_args, self.state = replay, trace_args, state
         return mi.Color3f(L)
 
     def forward(self):
@@ -257,7 +259,10 @@ class TreeOp(dr.CustomOp):
                            "(mi.render's forward mode calls it)")
 
     def backward(self):
-        self.replay.backward(*self.trace_args, self.grad_out())
+        if self.state is not None:
+            strata, k = self.state
+            strata.enter(k)
+        self.replay.backward(*self.trace_args, self.grad_out(), freeze=self.state is None)
 
     def name(self):
         return "WhittedTree"

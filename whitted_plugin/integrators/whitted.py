@@ -203,6 +203,11 @@ def define() -> type:
 
         def render_forward(self, scene, params=None, sensor=0, seed=0, spp=0):
             """The image's tangent from the tangents set on ``params`` (Mitsuba's ``render_forward``)."""
+            if self.motion is not None:
+                # Measured: Dr.Jit 1.5 aborts ("jit_assemble(): dirty variable ... encountered") when the
+                # tangents of one time stratum are computed before the scene moves to the next.
+                raise ValueError("whitted: forward-mode derivatives (render_forward) of a scene that moves during "
+                                 "the shutter are not supported; reverse mode (render_backward, dr.backward) is")
             leaves = []
 
             def attach(L, trace_args):
@@ -216,7 +221,7 @@ def define() -> type:
                 return L + leaf
 
             with dr.resume_grad():
-                image = self._attached_frame(scene, params, sensor, seed, spp, attach)
+                image, _ = self._attached_frame(scene, params, sensor, seed, spp, attach)
                 dr.enqueue(dr.ADMode.Forward, leaves)
                 dr.traverse(dr.ADMode.Forward)
                 return dr.grad(image)
@@ -224,17 +229,24 @@ def define() -> type:
         def render_backward(self, scene, params, grad_in, sensor=0, seed=0, spp=0):
             """Accumulate the image adjoint ``grad_in`` into ``params``' gradients (Mitsuba's ``render_backward``)."""
             with dr.resume_grad():
-                image = self._attached_frame(scene, params, sensor, seed, spp)
+                image, strata = self._attached_frame(scene, params, sensor, seed, spp)
                 dr.set_grad(image, grad_in)
                 dr.enqueue(dr.ADMode.Backward, image)
-                dr.traverse(dr.ADMode.Backward)
+                try:
+                    dr.traverse(dr.ADMode.Backward)  # (each time stratum's replays re-enter its scene state)
+                finally:
+                    if strata is not None:
+                        strata.restore()
 
         def _attached_frame(self, scene, params, sensor, seed, spp, attach=None):
             """The frame, rendered as ``render()`` does, with each batch's radiance attached to the
             parameters that have derivatives enabled by a :class:`~.adjoint.TreeOp` (the replay), or
-            by ``attach(L, trace_args)``."""
-            if self.motion is not None:
-                raise ValueError("whitted: derivatives of a scene that moves during the shutter are not supported")
+            by ``attach(L, trace_args)``; and the time strata of a moving scene (None if it
+            stands still), which the op's replay re-enters.
+
+            In a moving scene each batch is one time stratum's samples, replayed in that stratum's scene
+            state and with traced steps (recorded ones were measured wrong across those updates, see
+            :meth:`render`)."""
             if isinstance(sensor, int):
                 sensor = scene.sensors()[sensor]
             seed = seed_value(seed)
@@ -246,6 +258,7 @@ def define() -> type:
             # pattern's refinement (the film is linear in the radiance, and only the radiance is
             # differentiated). Elsewhere the frame's samples carry zero radiance: no primal is traced.
             primal = isinstance(self.pattern, AdaptivePattern)
+            strata = TimeStrata(scene, self.motion, self.config.time_samples) if self.motion else None
 
             def trace(rays, ids, on_depth):
                 ray = mi.Ray3f(rays)
@@ -258,11 +271,17 @@ def define() -> type:
                 if attach is not None:
                     result.L = attach(result.L, trace_args)
                 else:
-                    result.L = dr.custom(TreeOp, self.replay, trace_args, result.L, inputs)
+                    state = None if strata is None else (strata, strata.current)
+                    result.L = dr.custom(TreeOp, self.replay, trace_args, result.L, inputs, state)
                 return result
 
-            return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp, self.memory_budget(scene),
-                                None, True, self.stats)
+            frozen, self.wavefront.freeze = self.wavefront.freeze, self.wavefront.freeze and strata is None
+            try:
+                image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
+                                     self.memory_budget(scene), None, True, self.stats, strata)
+            finally:
+                self.wavefront.freeze = frozen
+            return image, strata
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             """One tree per lane, its random numbers keyed by the sampler (so a new sampler seed is a
