@@ -73,10 +73,14 @@ def sample_ids(sampler: mi.Sampler) -> mi.UInt32:
 class _Held:
     """The integrator's per-scene caches, kept out of Dr.Jit's traversal: a frozen function that takes
     the scene (the wavefront's replayed step) traverses its integrator's attributes on every call, and
-    these dataclasses (every shape, BSDF and emitter again) made each call a millisecond longer."""
+    these dataclasses (every shape, BSDF and emitter again) made each call a millisecond longer. So do
+    the settings and the last render's stats, dataclasses walked field by field (measured: 1.5 and
+    0.5 ms of a 4 ms traversal of the Cornell box; the backward replays 15 steps a frame)."""
 
     table: LightTable | None = None
     lobes: SceneLobes | None = None
+    config: settings.Config | None = None
+    stats: FrameStats | None = None
 
 
 def _blank(n: int, aovs) -> TraceResult:
@@ -96,6 +100,7 @@ def define() -> type:
             if not mi.is_rgb:
                 raise ValueError(f"whitted: the integrator traces RGB colour; variant {mi.variant()} is not "
                                  "supported (use llvm_ad_rgb or cuda_ad_rgb)")
+            self._held = _Held()  # the scene's light table and lobes, the settings and the stats
             self.config = settings.parse_properties(props)
             c = self.config
             self.pattern = pattern_for(c)
@@ -105,10 +110,12 @@ def define() -> type:
             lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8), glossy=glossy)
             self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
             self.tree = TreeLoop(self.wavefront, c.schedule)  # the scheduler of the trees (schedule)
-            self._held = _Held()  # the scene's light table and lobes
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
             self.replay = Replay(self.wavefront)  # the derivatives (render_forward, render_backward)
+
+        config = property(lambda self: self._held.config, lambda self, v: setattr(self._held, "config", v))
+        stats = property(lambda self: self._held.stats, lambda self, v: setattr(self._held, "stats", v))
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
