@@ -44,7 +44,10 @@ def _times(scene: mi.Scene, params, spp: int, repeats: int) -> dict:
             dr.clear_grad(v)
 
     t_f, _ = time_runs(forward, repeats)
-    t_b, _ = time_runs(backward, repeats)
+    # Two untimed backward passes, as the forward's (the call above and time_runs' own): the first
+    # records the replayed steps, the second records again those whose literal inputs changed
+    # (Dr.Jit's auto-opaque); from the third on every step is a replay.
+    t_b, _ = time_runs(backward, repeats, warmup=2)
     return {"forward_s": t_f.median, "backward_s": t_b.median, "ratio": t_b.median / t_f.median}
 
 
