@@ -27,10 +27,17 @@ film, the sampling patterns and anything after the render are plain Dr.Jit AD on
 
 from __future__ import annotations
 
+import gc
+import logging
+import weakref
+
 import drjit as dr
 import mitsuba as mi
 
-from .wavefront import Wavefront, _next_level, _queue_type
+from .lights import INLINE_LIGHTS, LightTable
+from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type
+
+log = logging.getLogger("whitted_plugin")
 
 # The queue's differentiable fields (the slot only keys random numbers).
 FIELDS = ("o", "d", "beta", "pdf", "ref")
@@ -60,6 +67,9 @@ class Replay:
     def __init__(self, wavefront: Wavefront):
         self.wavefront = wavefront
         self.peak_lanes = 0  # the most rays held by the last replay's queues (all depths together)
+        self.freeze = True  # replay recorded steps where the wavefront allows (False: trace every depth)
+        self._frozen: dict = {}  # the frozen sweep steps, by name (_frozen_fn)
+        self._unfrozen: set = set()  # the keys of the scene lobes whose adjoint step could not be recorded
 
     def _step(self, scene, table, lobes, ray, queue, depth: int, seed, last: bool):
         """The primal's own per-depth step (:meth:`.wavefront.Wavefront.step`, not replayed), outputs
@@ -71,9 +81,15 @@ class Replay:
                                           eye, index_table, evaluate=False)
         return contrib, parts
 
-    def _levels(self, scene, table, lobes, ray, ids, seed):
+    def _children(self, scene, table, lobes, queue, seed, depth, level: int, eye, index_table) -> list:
+        """The children of one depth (:meth:`.wavefront.Wavefront.step`'s, before compaction): what the
+        primal sweep needs; the lighting is traced but never evaluated."""
+        return self.wavefront.step(scene, table, lobes, queue, seed, depth, level, False, eye, index_table,
+                                   evaluate=False)[2]
+
+    def _levels(self, scene, table, lobes, ray, ids, seed, freeze: bool):
         """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
-        child links (only what the children need is computed: the lighting is never evaluated)."""
+        child links (recorded and replayed, :meth:`_frozen_fn`, where the forward's step may be)."""
         wf = self.wavefront
         vis = lobes.visibility
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
@@ -82,12 +98,20 @@ class Replay:
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         root = dr.arange(mi.UInt32, n)
         levels = []
+        children, inputs = self._children, (table, lobes)
+        if freeze and self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
+            children, inputs = self._frozen_fn("children"), wf._frozen_inputs(table, lobes)
+        index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         with dr.suspend_grad():
             for depth in range(wf.max_depth):
-                last = depth + 1 == wf.max_depth
-                _, parts = self._step(scene, table, lobes, ray, queue, depth, seed, last)
+                if depth + 1 == wf.max_depth:  # the last depth has no children
+                    levels.append((queue, root, []))
+                    break
+                eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
+                parts = children(scene, *inputs, queue, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), eye,
+                                 index_table)
                 dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
-                child, links = (None, []) if last else _next_level(parts, Queue)
+                child, links = _next_level(parts, Queue)
                 levels.append((queue, root, links))
                 if child is None:
                     break
@@ -99,42 +123,109 @@ class Replay:
         self.peak_lanes = sum(dr.width(q.o) for q, _, _ in levels)
         return Queue, levels
 
-    def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f) -> None:
-        """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients."""
+    def _adjoint(self, scene, table, lobes, queue, root, dL, below, seed, depth, level: int, last: bool, eye,
+                 index_table):
+        """One depth of the reverse sweep: re-run depth ``depth`` from its stored ``queue`` with its floats
+        as AD leaves, differentiate ``δL · contrib + Σ δqueue_{k+1} · children`` (``below``: the depth
+        below's adjoint and the child links, None at the deepest depth) and return ``δqueue`` of this
+        depth. The scene parameters accumulate their share. A function of its arguments alone, so
+        that it can be recorded and replayed (:meth:`_frozen_fn`)."""
+        with dr.resume_grad():
+            q = _leaf_queue(type(queue), queue)
+            contrib, _, parts, _, _ = self.wavefront.step(scene, table, lobes, q, seed, depth, level, last, eye,
+                                                          index_table, evaluate=False)
+            objective = _dot(contrib, dr.gather(mi.Color3f, dL, root))
+            if below is not None:
+                adjoint, links = below
+                for (_, child), (pos, live) in zip(parts, links, strict=True):
+                    for f in FIELDS:
+                        value = getattr(child, f)
+                        objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
+            if dr.grad_enabled(objective):
+                dr.backward(objective, flags=KEEP_EDGES)
+            return tuple(dr.grad(getattr(q, f)) for f in FIELDS)
+
+    def can_freeze(self, table: LightTable, ray: mi.Ray3f) -> bool:
+        """Whether the reverse sweep may replay its recorded step: where the forward's may, and with at
+        most :data:`~.lights.INLINE_LIGHTS` lights (more run an evaluated loop under the replay, whose
+        recording Dr.Jit's dry run rejects on every call: it would record anew each time)."""
+        return self.freeze and self.wavefront.can_freeze(table, ray) and len(table.groups) <= INLINE_LIGHTS
+
+    def _frozen_fn(self, name: str):
+        """:meth:`_children` or :meth:`_adjoint` (``name``) as a frozen function (``dr.freeze``, which
+        records an AD traversal too), keyed as the wavefront's own frozen step is; made on first use.
+        Literal outputs are made computed (:func:`.wavefront._computed`): a zero gradient replayed as
+        recorded would keep the recording's width."""
+        if name not in self._frozen:
+            ref, wf = weakref.ref(self), weakref.ref(self.wavefront)
+            if name == "children":  # (scene, table, lobes, queue, seed, depth, level, eye, index_table)
+                frozen = dr.freeze(lambda *a: _computed(ref()._children(*a), a[3].slot),
+                                   state_fn=lambda *a: wf().frozen_state(*a[:7], False),
+                                   limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
+            else:  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
+                frozen = dr.freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
+                                   state_fn=lambda *a: wf().frozen_state(*a[:4], *a[7:11]),
+                                   limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
+
+            def without_collection(*args):  # as the wavefront's frozen step (see there)
+                enabled = gc.isenabled()
+                gc.disable()
+                try:
+                    return frozen(*args)
+                finally:
+                    if enabled:
+                        gc.enable()
+
+            self._frozen[name] = without_collection
+        return self._frozen[name]
+
+    def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f, freeze: bool = True) -> None:
+        """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients;
+        ``freeze``: replay recorded steps where :meth:`can_freeze` allows (else trace every depth)."""
+        wf = self.wavefront
         seed = dr.opaque(mi.UInt32, seed)
         ray = dr.detach(ray)
-        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
-        adjoint = None  # δqueue of the depth below
+        _, levels = self._levels(scene, table, lobes, ray, ids, seed, freeze)
+        index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
+        dL = dr.detach(dL)
+        step, inputs = self._adjoint, (table, lobes)
+        if freeze and self.can_freeze(table, ray) and lobes.key not in self._unfrozen:
+            step, inputs = self._frozen_fn("adjoint"), wf._frozen_inputs(table, lobes)
+        below = None  # (δqueue, child links) of the depth below
         for depth in reversed(range(len(levels))):
-            queue, root, links = levels[depth]
+            queue, root, _ = levels[depth]
             deepest = depth + 1 == len(levels)  # its children are all dead (or it is the last depth)
-            with dr.resume_grad():
-                q = _leaf_queue(Queue, queue)
-                contrib, parts = self._step(scene, table, lobes, ray, q, depth, seed, deepest)
-                objective = _dot(contrib, dr.gather(mi.Color3f, dL, root))
-                if adjoint is not None:
-                    for (live, child), (pos, _) in zip(parts, links, strict=True):
-                        for f in FIELDS:
-                            value = getattr(child, f)
-                            objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
-                if dr.grad_enabled(objective):
-                    dr.backward(objective, flags=KEEP_EDGES)
-                adjoint = {f: dr.grad(getattr(q, f)) for f in FIELDS}
-                dr.eval(adjoint)
+            eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
+            args = (queue, root, dL, below, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), deepest, eye,
+                    index_table)
+            try:
+                adjoint = step(scene, *inputs, *args)
+            except RuntimeError as e:
+                if step == self._adjoint or "record" not in str(e):
+                    raise
+                log.info("whitted: the adjoint step cannot be recorded for this scene (%s); tracing it at every "
+                         "depth instead", str(e).splitlines()[0][:160])
+                self._unfrozen.add(lobes.key)
+                step, inputs = self._adjoint, (table, lobes)
+                adjoint = step(scene, *inputs, *args)
+            adjoint = dict(zip(FIELDS, adjoint, strict=True))
+            dr.eval(adjoint)
+            below = None if depth == 0 else (adjoint, levels[depth - 1][2])
             levels[depth] = None  # this depth's queue is no longer needed
 
     def forward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed) -> mi.Color3f:
         """The tangent of each tree's radiance, from the tangents set on the scene parameters."""
         seed = dr.opaque(mi.UInt32, seed)
         ray = dr.detach(ray)
-        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
+        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed, True)
         dL = dr.zeros(mi.Color3f, dr.width(ray))
         tangent = None  # the tangents of this depth's queue
         for depth, (queue, root, links) in enumerate(levels):
             deepest = depth + 1 == len(levels)
-            # Evaluated calls: Dr.Jit 1.5 cannot forward-propagate into a symbolic call through the
-            # BSDFs' own arrays (their parameters), which the call captures from outside.
-            with dr.resume_grad(), dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, False):
+            # Evaluated calls and loops: Dr.Jit 1.5 cannot forward-propagate into a symbolic call or loop
+            # through the BSDFs' own arrays (their parameters), which it captures from outside.
+            with (dr.resume_grad(), dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, False),
+                  dr.scoped_set_flag(dr.JitFlag.SymbolicLoops, False)):
                 q = _leaf_queue(Queue, queue)
                 if tangent is not None:
                     for f in FIELDS:
@@ -158,8 +249,9 @@ class Replay:
 class TreeOp(dr.CustomOp):
     """A batch's radiance as a function of the scene parameters (``params``: the attached ones)."""
 
-    def eval(self, replay: Replay, trace_args: tuple, L: mi.Color3f, params: dict):
-        self.replay, self.trace_args = replay, trace_args
+    def eval(self, replay: Replay, trace_args: tuple, L: mi.Color3f, params: dict, state=None):
+        # ``state``: (time strata, the batch's stratum) in a moving scene, else None
+        self.replay, self.trace_args, self.state = replay, trace_args, state
         return mi.Color3f(L)
 
     def forward(self):
@@ -167,7 +259,10 @@ class TreeOp(dr.CustomOp):
                            "(mi.render's forward mode calls it)")
 
     def backward(self):
-        self.replay.backward(*self.trace_args, self.grad_out())
+        if self.state is not None:
+            strata, k = self.state
+            strata.enter(k)
+        self.replay.backward(*self.trace_args, self.grad_out(), freeze=self.state is None)
 
     def name(self):
         return "WhittedTree"

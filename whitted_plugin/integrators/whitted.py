@@ -9,7 +9,7 @@ import mitsuba as mi
 import numpy as np
 
 from .. import settings
-from ..sampling import FrameStats, pattern_for
+from ..sampling import AdaptivePattern, FrameStats, pattern_for
 from . import visibility
 from .adjoint import Replay, TreeOp, attached
 from .film import aov_channel_names, aov_values
@@ -20,7 +20,7 @@ from .lights import Lighting, LightTable, build_light_table
 from .lobes import SceneLobes, scene_lobes
 from .motion import Motion, TimeStrata
 from .tree_loop import TreeLoop
-from .wavefront import Wavefront
+from .wavefront import TraceResult, Wavefront
 
 log = logging.getLogger("whitted_plugin")
 
@@ -73,10 +73,22 @@ def sample_ids(sampler: mi.Sampler) -> mi.UInt32:
 class _Held:
     """The integrator's per-scene caches, kept out of Dr.Jit's traversal: a frozen function that takes
     the scene (the wavefront's replayed step) traverses its integrator's attributes on every call, and
-    these dataclasses (every shape, BSDF and emitter again) made each call a millisecond longer."""
+    these dataclasses (every shape, BSDF and emitter again) made each call a millisecond longer. So do
+    the settings and the last render's stats, dataclasses walked field by field (measured: 1.5 and
+    0.5 ms of a 4 ms traversal of the Cornell box; the backward replays 15 steps a frame)."""
 
     table: LightTable | None = None
     lobes: SceneLobes | None = None
+    config: settings.Config | None = None
+    stats: FrameStats | None = None
+
+
+def _blank(n: int, aovs) -> TraceResult:
+    """A trace result of ``n`` samples that saw nothing: zero radiance, alpha and rays, zero ``aovs``."""
+    zeros = {"depth": mi.Float, "normal": mi.Vector3f, "albedo": mi.Color3f, "position": mi.Point3f,
+             "uv": mi.Vector3f, "emission": mi.Color3f, "shape_index": mi.Float}
+    return TraceResult(L=dr.zeros(mi.Color3f, n), valid=dr.zeros(mi.Bool, n), rays=dr.zeros(mi.UInt32, n),
+                       **{k: dr.zeros(t, n) if k in aovs else None for k, t in zeros.items()})
 
 
 def define() -> type:
@@ -88,6 +100,7 @@ def define() -> type:
             if not mi.is_rgb:
                 raise ValueError(f"whitted: the integrator traces RGB colour; variant {mi.variant()} is not "
                                  "supported (use llvm_ad_rgb or cuda_ad_rgb)")
+            self._held = _Held()  # the scene's light table and lobes, the settings and the stats
             self.config = settings.parse_properties(props)
             c = self.config
             self.pattern = pattern_for(c)
@@ -97,10 +110,12 @@ def define() -> type:
             lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8), glossy=glossy)
             self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
             self.tree = TreeLoop(self.wavefront, c.schedule)  # the scheduler of the trees (schedule)
-            self._held = _Held()  # the scene's light table and lobes
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
             self.replay = Replay(self.wavefront)  # the derivatives (render_forward, render_backward)
+
+        config = property(lambda self: self._held.config, lambda self, v: setattr(self._held, "config", v))
+        stats = property(lambda self: self._held.stats, lambda self, v: setattr(self._held, "stats", v))
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
@@ -195,6 +210,11 @@ def define() -> type:
 
         def render_forward(self, scene, params=None, sensor=0, seed=0, spp=0):
             """The image's tangent from the tangents set on ``params`` (Mitsuba's ``render_forward``)."""
+            if self.motion is not None:
+                # Measured: Dr.Jit 1.5 aborts ("jit_assemble(): dirty variable ... encountered") when the
+                # tangents of one time stratum are computed before the scene moves to the next.
+                raise ValueError("whitted: forward-mode derivatives (render_forward) of a scene that moves during "
+                                 "the shutter are not supported; reverse mode (render_backward, dr.backward) is")
             leaves = []
 
             def attach(L, trace_args):
@@ -208,7 +228,7 @@ def define() -> type:
                 return L + leaf
 
             with dr.resume_grad():
-                image = self._attached_frame(scene, params, sensor, seed, spp, attach)
+                image, _ = self._attached_frame(scene, params, sensor, seed, spp, attach)
                 dr.enqueue(dr.ADMode.Forward, leaves)
                 dr.traverse(dr.ADMode.Forward)
                 return dr.grad(image)
@@ -216,17 +236,24 @@ def define() -> type:
         def render_backward(self, scene, params, grad_in, sensor=0, seed=0, spp=0):
             """Accumulate the image adjoint ``grad_in`` into ``params``' gradients (Mitsuba's ``render_backward``)."""
             with dr.resume_grad():
-                image = self._attached_frame(scene, params, sensor, seed, spp)
+                image, strata = self._attached_frame(scene, params, sensor, seed, spp)
                 dr.set_grad(image, grad_in)
                 dr.enqueue(dr.ADMode.Backward, image)
-                dr.traverse(dr.ADMode.Backward)
+                try:
+                    dr.traverse(dr.ADMode.Backward)  # (each time stratum's replays re-enter its scene state)
+                finally:
+                    if strata is not None:
+                        strata.restore()
 
         def _attached_frame(self, scene, params, sensor, seed, spp, attach=None):
             """The frame, rendered as ``render()`` does, with each batch's radiance attached to the
             parameters that have derivatives enabled by a :class:`~.adjoint.TreeOp` (the replay), or
-            by ``attach(L, trace_args)``."""
-            if self.motion is not None:
-                raise ValueError("whitted: derivatives of a scene that moves during the shutter are not supported")
+            by ``attach(L, trace_args)``; and the time strata of a moving scene (None if it
+            stands still), which the op's replay re-enters.
+
+            In a moving scene each batch is one time stratum's samples, replayed in that stratum's scene
+            state and with traced steps (recorded ones were measured wrong across those updates, see
+            :meth:`render`)."""
             if isinstance(sensor, int):
                 sensor = scene.sensors()[sensor]
             seed = seed_value(seed)
@@ -234,20 +261,34 @@ def define() -> type:
             inputs = attached(params if params is not None else mi.traverse(scene))
             table, lobes = self.light_table(scene), self.scene_lobes(scene)
             self.stats = FrameStats()
+            # The replay differentiates each tree by itself; the trees' values only steer the adaptive
+            # pattern's refinement (the film is linear in the radiance, and only the radiance is
+            # differentiated). Elsewhere the frame's samples carry zero radiance: no primal is traced.
+            primal = isinstance(self.pattern, AdaptivePattern)
+            strata = TimeStrata(scene, self.motion, self.config.time_samples) if self.motion else None
 
             def trace(rays, ids, on_depth):
                 ray = mi.Ray3f(rays)
-                with dr.suspend_grad():
-                    result = self.trace(scene, ray, seed, ids, on_depth)
+                if primal:
+                    with dr.suspend_grad():
+                        result = self.trace(scene, ray, seed, ids, on_depth)
+                else:
+                    result = _blank(dr.width(ray), self.config.aovs)
                 trace_args = (scene, table, lobes, ray, ids, seed)
                 if attach is not None:
                     result.L = attach(result.L, trace_args)
                 else:
-                    result.L = dr.custom(TreeOp, self.replay, trace_args, result.L, inputs)
+                    state = None if strata is None else (strata, strata.current)
+                    result.L = dr.custom(TreeOp, self.replay, trace_args, result.L, inputs, state)
                 return result
 
-            return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp, self.memory_budget(scene),
-                                None, True, self.stats)
+            frozen, self.wavefront.freeze = self.wavefront.freeze, self.wavefront.freeze and strata is None
+            try:
+                image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
+                                     self.memory_budget(scene), None, True, self.stats, strata)
+            finally:
+                self.wavefront.freeze = frozen
+            return image, strata
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             """One tree per lane, its random numbers keyed by the sampler (so a new sampler seed is a
