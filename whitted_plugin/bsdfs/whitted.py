@@ -7,6 +7,10 @@ import mitsuba as mi
 
 from .. import optics
 from ..props import Param, ScalarParam, read_param
+from ..untraversed import Holder, held
+
+# The Python state of the BSDF, kept out of Dr.Jit's traversal (see whitted_plugin.untraversed).
+_HELD = ("c_r", "c_p", "c_p_derived", "k_s", "k_t", "exponent", "eta", "fresnel", "glossy_reflection", "lobe_index")
 
 
 def define() -> type:
@@ -80,8 +84,12 @@ def define() -> type:
         carries the delta lobe's derivative for ``prb`` (see ``_delta_gradients``).
         """
 
+        c_r, c_p, c_p_derived, k_s, k_t, exponent, eta, fresnel, glossy_reflection, lobe_index = (
+            held(name) for name in _HELD)
+
         def __init__(self, props: mi.Properties):
             super().__init__(props)
+            self._held = Holder()
             self.c_r = read_param(props, "diffuse_reflectance", 0.5)
             self.c_p = read_param(props, "specular_reflectance", None)
             # Without a specular_reflectance, c_p follows the seed's rule 1 - max(c_r) wherever c_r
@@ -98,6 +106,14 @@ def define() -> type:
             self.glossy_reflection = bool(props.get("glossy_reflection", False))  # read by integrators/glossy.py
             self._check()
             self._set_components()
+            self._keep_arrays()
+
+        def _keep_arrays(self) -> None:
+            # What a frozen caller's recording must find as inputs, the only traversed attribute:
+            # every texture and value the kernels may read (a value is read where it is tracked).
+            params = (self.c_r, self.c_p, self.k_s, self.k_t, self.exponent, self.eta)
+            self._arrays = [p.texture if getattr(p, "texture", None) is not None else p.value
+                            for p in params if p is not None]
 
         def _derived_c_p(self) -> float:
             return max(0.0, 1.0 - self.c_r.max())
@@ -156,6 +172,7 @@ def define() -> type:
                 param.changed(keys)
             self._check()
             self._set_components()
+            self._keep_arrays()
 
         # -- the lobes at an interaction -------------------------------------------------------
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import gc
+import itertools
 import logging
 import weakref
 from dataclasses import dataclass
@@ -36,6 +37,8 @@ log = logging.getLogger("whitted_plugin")
 # Recordings a frozen step keeps (a tree has three phases: eye rays, deeper rays, the last depth;
 # glossy depths and other scenes or AOV sets add theirs); the least recently used goes beyond this.
 FROZEN_LIMIT = 24
+
+_INPUTS_SERIAL = itertools.count()  # numbers each scene's slim inputs, which key the recordings (_frozen_inputs)
 
 
 @dataclass
@@ -116,6 +119,23 @@ def _next_level(parts, Queue):
         dr.scatter(queue, child, pos, m)
     dr.eval(queue)  # evaluate before the next kernel reads it (scatters leave it dirty)
     return queue, links
+
+
+@functools.cache
+def _traversed_only(cls: type, names: tuple) -> type:
+    """The dataclass ``cls`` with only its fields ``names`` traversed by Dr.Jit (``DRJIT_STRUCT``
+    takes precedence over the dataclass fields); the other fields stay plain Python attributes."""
+    return type(cls.__name__, (cls,), {"DRJIT_STRUCT": {name: object for name in names}})
+
+
+def _slim(obj, **arrays):
+    """A copy of the dataclass ``obj`` with ``arrays`` (field name: value) as the only fields that
+    Dr.Jit traverses: a frozen function walks its inputs on every call, and each Python value costs
+    microseconds (the BSDFs and shapes these tables hold, walked again through the scene, cost more
+    than the rest of a small step)."""
+    fields = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+    fields.update(arrays)
+    return _traversed_only(type(obj), tuple(arrays))(**fields)
 
 
 def _computed(tree, key: mi.UInt32):
@@ -272,16 +292,17 @@ class Wavefront:
         return self._frozen
 
     def _frozen_inputs(self, table: LightTable, lobes: SceneLobes):
-        """``table`` and ``lobes`` as the recording takes them, made once per scene: without the lists
-        that the scene's own traversal covers (``lobes.shapes``, ``table.emitters``: walked on every
-        call, they cost more than the rest of a small step), and without a lightless table's empty
-        arrays (no JIT variable, which a recording cannot take)."""
+        """``table`` and ``lobes`` as the recording takes them, made once per scene: only their arrays
+        are traversed (:func:`_slim`; a lightless table's are left out: empty, they are no JIT
+        variables, which a recording cannot take). What the step reads of them in Python (the
+        lights, the lobes, the BSDFs) is then no longer part of the recordings' key, so each new
+        pair gets a number of its own that keys them instead (:meth:`frozen_state`)."""
         if self._inputs is None or self._inputs[0] is not table or self._inputs[1] is not lobes:
-            slim_table = dataclasses.replace(table, emitters=[])
-            if not table.count:
-                slim_table = dataclasses.replace(slim_table, emitter=None, stratum=None, side=None)
-            vis = lobes.visibility if lobes.visibility is None else dataclasses.replace(lobes.visibility, shapes=[])
-            self._inputs = (table, lobes, slim_table, dataclasses.replace(lobes, shapes=[], visibility=vis))
+            arrays = {"emitter": table.emitter, "stratum": table.stratum, "side": table.side} if table.count else {}
+            vis = lobes.visibility
+            slim_lobes = _slim(lobes, visibility=vis if vis is None else _slim(vis, table=vis.table))
+            slim_lobes.serial = next(_INPUTS_SERIAL)
+            self._inputs = (table, lobes, _slim(table, **arrays), slim_lobes)
         return self._inputs[2], self._inputs[3]
 
     def frozen_state(self, scene, table, lobes, queue, seed, depth, level: int, last: bool, *args) -> list:
@@ -289,9 +310,11 @@ class Wavefront:
         Python numbers among the arguments into values it may make opaque and replay one recording
         with, while the Python branches they chose stay baked in), the Python values a Python BSDF
         bakes into its kernels (its ``literals()``; ``params.update()`` changes them without changing
-        any array's layout, so a change records anew) and the glossy rays' table of spawning BSDFs."""
+        any array's layout, so a change records anew), the glossy rays' table of spawning BSDFs and
+        the number of the scene's slim inputs (:meth:`_frozen_inputs`)."""
         glossy = self.lighting.glossy
-        return [f"level {level}, last {last}", [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
+        return [f"level {level}, last {last}, inputs {lobes.serial}",
+                [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,

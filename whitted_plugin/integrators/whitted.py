@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import settings
 from ..sampling import FrameStats, pattern_for
+from ..untraversed import Holder, held
 from . import visibility
 from .adjoint import Replay, TreeOp, attached
 from .film import aov_channel_names, aov_values
@@ -67,10 +68,11 @@ def sample_ids(sampler: mi.Sampler) -> mi.UInt32:
     return a ^ (b << 8)
 
 
-class _Held:
-    """The integrator's per-scene caches, kept out of Dr.Jit's traversal: a frozen function that takes
-    the scene (the wavefront's replayed step) traverses its integrator's attributes on every call, and
-    these dataclasses (every shape, BSDF and emitter again) made each call a millisecond longer."""
+class _Held(Holder):
+    """The integrator's state and per-scene caches, kept out of Dr.Jit's traversal: a frozen function
+    that takes the scene (the wavefront's replayed step) traverses its integrator's attributes on
+    every call (the caches, with every shape, BSDF and emitter again, made each call a millisecond
+    longer; the settings and stats half a millisecond more). See :mod:`whitted_plugin.untraversed`."""
 
     table: LightTable | None = None
     lobes: SceneLobes | None = None
@@ -80,8 +82,16 @@ def define() -> type:
     """Define the integrator class for the active Mitsuba variant."""
 
     class WhittedIntegrator(mi.SamplingIntegrator):
+        config = held("config")
+        pattern = held("pattern")
+        wavefront = held("wavefront")
+        stats = held("stats")
+        motion = held("motion")
+        replay = held("replay")
+
         def __init__(self, props: mi.Properties):
             super().__init__(props)
+            self._held = _Held()  # the state below, and the scene's light table and lobes
             if not mi.is_rgb:
                 raise ValueError(f"whitted: the integrator traces RGB colour; variant {mi.variant()} is not "
                                  "supported (use llvm_ad_rgb or cuda_ad_rgb)")
@@ -93,7 +103,6 @@ def define() -> type:
                             c.min_weight)
             lighting = Lighting(c.shading, c.shadows, max_segments=max(2 * depth, 8), glossy=glossy)
             self.wavefront = Wavefront(depth, lighting, c.ambient, c.hide_emitters, c.aovs, c.min_weight)
-            self._held = _Held()  # the scene's light table and lobes
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
             self.replay = Replay(self.wavefront)  # the derivatives (render_forward, render_backward)
