@@ -110,10 +110,12 @@ def define() -> type:
 
         def _keep_arrays(self) -> None:
             # What a frozen caller's recording must find as inputs, the only traversed attribute:
-            # every texture and value the kernels may read (a value is read where it is tracked).
+            # every texture and value the kernels may read (a value is read where it is tracked);
+            # and what it keys its recordings by (literals()).
             params = (self.c_r, self.c_p, self.k_s, self.k_t, self.exponent, self.eta)
             self._arrays = [p.texture if getattr(p, "texture", None) is not None else p.value
                             for p in params if p is not None]
+            self._held.literals = self._literals()
 
         def _derived_c_p(self) -> float:
             return max(0.0, 1.0 - self.c_r.max())
@@ -155,7 +157,11 @@ def define() -> type:
         def literals(self) -> tuple:
             """The Python values that its kernels hold as constants (the constant parameters, the lobes,
             the options): a frozen caller (the integrator's replayed step) keys its recordings by them,
-            since ``params.update()`` changes them without changing any traversed array's layout."""
+            since ``params.update()`` changes them without changing any traversed array's layout.
+            Kept since the last change (the caller asks at every depth of the tree)."""
+            return self._held.literals
+
+        def _literals(self) -> tuple:
             colours = tuple(None if p is None or p.constant is None else tuple(p.constant)
                             for p in (self.c_r, self.c_p, self.k_s, self.k_t))
             return (colours, self.exponent.constant, self.eta.constant, self.fresnel, self.c_p_derived,

@@ -183,6 +183,7 @@ class Wavefront:
         self._frozen = None  # the frozen step, made on first use
         self._unfrozen: set = set()  # the keys of the scene lobes whose step could not be recorded
         self._inputs = None  # (table, lobes, and the two as the recording takes them): see _frozen_inputs
+        self._literals = None  # the Python BSDFs' literals and their string: see frozen_state
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
@@ -311,10 +312,16 @@ class Wavefront:
         with, while the Python branches they chose stay baked in), the Python values a Python BSDF
         bakes into its kernels (its ``literals()``; ``params.update()`` changes them without changing
         any array's layout, so a change records anew), the glossy rays' table of spawning BSDFs and
-        the number of the scene's slim inputs (:meth:`_frozen_inputs`)."""
+        the number of the scene's slim inputs (:meth:`_frozen_inputs`). The Python values go in one
+        string: Dr.Jit walks every value of the state on every call, a Python number costing
+        microseconds (the classic scene's constants were 90 of them)."""
         glossy = self.lighting.glossy
-        return [f"level {level}, last {last}, inputs {lobes.serial}",
-                [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs],
+        literals = [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs]
+        held = self._literals  # (the literals, as a string): the string is made anew only when they change
+        if held is None or len(held[0]) != len(literals) or any(
+                a is not b for a, b in zip(held[0], literals, strict=True)):
+            held = self._literals = (literals, repr(literals))
+        return [f"level {level}, last {last}, inputs {lobes.serial}, literals {held[1]}",
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
