@@ -139,3 +139,20 @@ def test_a_mesh_moving_within_the_frame_renders_as_with_the_plain_step():
     attach(scene, Motion([Track("cube.vertex_positions", [0, 1], [v0, v0 + np.array([2.0, 0.0, 0.0])])]))
     frozen, plain = render_both(scene)
     assert np.array_equal(frozen, plain)
+
+
+def test_a_textured_area_light_is_recorded_and_replays_as_the_plain_step():
+    """Mitsuba's bitmap builds its texel distribution on its first sample_position: built inside the
+    recording from texels it did not take as inputs, the recording failed and every depth was traced
+    anew. The wavefront has the emitters build it first (wavefront._build_sampling_tables)."""
+    from pathlib import Path
+
+    from whitted_plugin.scene_io import LoadOptions, load_scene
+
+    lights = Path(__file__).parents[1] / "data" / "usd-corpus" / "hdmitsuba" / "test_assets" / "lights"
+    path = lights / "textured_light.usda"
+    scene = load_scene(path, LoadOptions(resolution=(16, 12)))
+    frozen, plain = render_both(scene)
+    assert not scene.integrator().wavefront._unfrozen  # recorded, not traced anew after a failed recording
+    assert frozen[..., :3].max() > 0
+    assert np.array_equal(frozen, plain)

@@ -138,6 +138,16 @@ def _slim(obj, **arrays):
     return _traversed_only(type(obj), tuple(arrays))(**fields)
 
 
+def _build_sampling_tables(emitters: list) -> None:
+    """Have ``emitters`` build what they build on first use (a textured area light's texel
+    distribution: Mitsuba's bitmap makes it on its first ``sample_position``). Built inside a
+    recording, from texels the recording does not take as inputs, it fails the recording ("created
+    before recording was started"); built before it, it is an input like any other array."""
+    it = dr.zeros(mi.Interaction3f, 1)
+    for emitter in emitters:
+        dr.eval(emitter.sample_direction(it, mi.Point2f(0.5), True))
+
+
 def _computed(tree, key: mi.UInt32):
     """``tree`` (arrays, lists, tuples, queues) with every literal array replaced by a computed one.
 
@@ -299,6 +309,7 @@ class Wavefront:
         lights, the lobes, the BSDFs) is then no longer part of the recordings' key, so each new
         pair gets a number of its own that keys them instead (:meth:`frozen_state`)."""
         if self._inputs is None or self._inputs[0] is not table or self._inputs[1] is not lobes:
+            _build_sampling_tables(table.emitters)
             arrays = {"emitter": table.emitter, "stratum": table.stratum, "side": table.side} if table.count else {}
             vis = lobes.visibility
             slim_lobes = _slim(lobes, visibility=vis if vis is None else _slim(vis, table=vis.table))
