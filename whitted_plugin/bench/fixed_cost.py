@@ -5,7 +5,8 @@ On the classic scene at 1 spp (the scene's sampler, box filter), warm, medians o
 * ``fit``: time = a + b * rays over several square sizes for ``whitted`` (rays: every ray it casts,
   shadow segments included), Mitsuba's ``path`` (max_depth 9) and ``direct`` (rays: their camera
   rays, so their 1/b is camera samples per second); a is the fixed cost per frame;
-* ``warm_small``: one warm 64 x 64 frame (the viewport's first frame), and its kernel launches;
+* ``warm_small``: one warm 64 x 64 frame (the viewport's first frame), its kernel launches and the
+  CPU time of the Python thread;
 * ``live_scenes``: the same 64 x 64 frame with 1, 5 and 10 copies of the scene alive in the process;
 * ``own_rays``: the frame against its own rays traced alone: the camera rays and each depth's queue
   through ``ray_intersect`` (every field evaluated), then, from each hit, one shadow segment to
@@ -69,13 +70,21 @@ def fit(sizes=FIT_SIZES, repeats: int = 5) -> dict:
 
 
 def warm_small(repeats: int = 9, res: int = SMALL) -> dict:
-    """A warm ``res`` x ``res`` frame: median time, kernel launches and their execution time."""
+    """A warm ``res`` x ``res`` frame: median time, kernel launches and their execution time, and the
+    median CPU time of the Python thread (what the frame pays besides its kernels, less sensitive to
+    other work on a shared machine than the wall clock)."""
     gc.collect()  # the scenes of earlier items, held in reference cycles, would count as live scenes
     scene = classic_scene((res, res))
     timing, _ = time_runs(lambda k: render(scene, 1, seed=0), repeats, warmup=2)
+    cpu = []
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        render(scene, 1, seed=0)
+        cpu.append(time.thread_time() - t0)
     with kernel_log() as ks:
         render(scene, 1, seed=0)
     return {"resolution": res, **timing.to_dict(), "median_ms": 1e3 * timing.median,
+            "main_thread_cpu_ms": 1e3 * float(np.median(cpu)),
             "kernels_launched": ks.launched, "kernel_execution_ms": ks.execution_ms, "codegen_ms": ks.codegen_ms}
 
 

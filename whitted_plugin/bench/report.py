@@ -183,7 +183,7 @@ def table(r: dict) -> str:
         w = f["warm_small"]
         row(f"warm {w['resolution']}x{w['resolution']} frame",
             f"{w['median_ms']:.1f} ms, {w['kernels_launched']} kernel launches ({w['kernel_execution_ms']:.1f} ms "
-            "executing)")
+            f"executing), {w.get('main_thread_cpu_ms', float('nan')):.1f} ms CPU in the Python thread")
         live = f["live_scenes"]["rows"]
         row(f"  with {' / '.join(str(x['scenes']) for x in live)} scenes alive",
             " / ".join(f"{x['median_ms']:.1f} ms" for x in live))

@@ -187,7 +187,11 @@ def define() -> type:
                 strata = TimeStrata(scene, self.motion, self.config.time_samples) if self.motion else None
                 # A scene that moves between time strata within the frame is traced with the plain step:
                 # replays of the recorded step across those updates were measured wrong (a moving ball
-                # at 0.93x of the plain step's image; tests/core/test_frozen_step.py).
+                # at 0.93x of the plain step's image; tests/core/test_frozen_step.py). A cube over 4
+                # strata: the third stratum is wrong in about 3 runs of 8, exactly those where Dr.Jit
+                # replays its second recording there instead of recording a third (each is a failed
+                # dry run of the previous one); a sync after each stratum or auto_opaque off does not
+                # change it, and with Dr.Jit's debug log on it does not happen.
                 frozen, self.wavefront.freeze = self.wavefront.freeze, self.wavefront.freeze and strata is None
                 try:
                     image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
