@@ -72,6 +72,13 @@ class Param:
     def grad_enabled(self) -> bool:
         return self.texture is None and dr.grad_enabled(self.value)
 
+    def kernel_arrays(self) -> list:
+        """What :meth:`eval` reads in a kernel: the texture, or the value where it is tracked (a
+        constant is a Python value, baked into the kernel)."""
+        if self.texture is not None:
+            return [self.texture]
+        return [self.value] if _tracked(self.value) else []
+
     def max(self) -> float | None:
         """The largest channel of a constant; ``None`` for a texture (no scalar summary is taken of it)."""
         return None if self.texture is not None else max(self.constant)
@@ -122,6 +129,10 @@ class ScalarParam:
 
     def grad_enabled(self) -> bool:
         return dr.grad_enabled(self.value)
+
+    def kernel_arrays(self) -> list:
+        """What :meth:`eval` reads in a kernel: the value where it is tracked, else nothing."""
+        return [self.value] if _tracked(self.value) else []
 
     def changed(self, keys) -> bool:
         hit = self.name in keys

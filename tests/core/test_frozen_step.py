@@ -156,3 +156,23 @@ def test_a_textured_area_light_is_recorded_and_replays_as_the_plain_step():
     assert not scene.integrator().wavefront._unfrozen  # recorded, not traced anew after a failed recording
     assert frozen[..., :3].max() > 0
     assert np.array_equal(frozen, plain)
+
+
+def test_a_constant_with_derivatives_enabled_is_an_input_of_the_recording():
+    """whitted_bsdf gives the recording only what its kernels read: textures, and the constants that
+    an optimisation tracks (used as variables in the primal too); an untracked constant is baked."""
+    scene = classic_scene((12, 12))
+    params = mi.traverse(scene)
+    glass = next(k for k, v in params.items() if k.endswith(".transmittance") and np.array(v).max() > 0)
+    key = glass.replace(".transmittance", ".eta")  # the glass sphere's
+    opt = mi.ad.Adam(lr=0.01)
+    opt[key] = params[key]
+    params.update(opt)
+    frozen, plain = render_both(scene)
+    assert not scene.integrator().wavefront._unfrozen  # recorded with the tracked eta as an input
+    assert np.array_equal(frozen, plain)
+    opt[key] = mi.Float(1.7)  # an optimisation step: the replay reads the new value
+    params.update(opt)
+    frozen_after, plain_after = render_both(scene)
+    assert not np.array_equal(plain_after, plain)
+    assert np.array_equal(frozen_after, plain_after)

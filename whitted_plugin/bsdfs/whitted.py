@@ -109,12 +109,12 @@ def define() -> type:
             self._keep_arrays()
 
         def _keep_arrays(self) -> None:
-            # What a frozen caller's recording must find as inputs, the only traversed attribute:
-            # every texture and value the kernels may read (a value is read where it is tracked);
-            # and what it keys its recordings by (literals()).
+            # What a frozen caller's recording must find as inputs, the only traversed attribute: the
+            # textures and the values that the kernels read (tracked ones; enabling derivatives on one
+            # without params.update() makes the recording fail, and the caller trace plainly); and
+            # what it keys its recordings by (literals()).
             params = (self.c_r, self.c_p, self.k_s, self.k_t, self.exponent, self.eta)
-            self._arrays = [p.texture if getattr(p, "texture", None) is not None else p.value
-                            for p in params if p is not None]
+            self._arrays = [a for p in params if p is not None for a in p.kernel_arrays()]
             self._held.literals = self._literals()
 
         def _derived_c_p(self) -> float:
