@@ -11,9 +11,14 @@ stay in the ``__dict__``, where a recording finds them.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 
 class Holder:
-    """A plain object: Dr.Jit does not traverse its attributes."""
+    """An object whose attributes Dr.Jit does not traverse: a PyTree with no fields (an empty
+    ``DRJIT_STRUCT``), which costs nothing to walk (a plain object costs a warning's worth)."""
+
+    DRJIT_STRUCT: ClassVar[dict] = {}
 
 
 def held(name: str, holder: str = "_held") -> property:
