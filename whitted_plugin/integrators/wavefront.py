@@ -332,7 +332,7 @@ class Wavefront:
         if held is None or len(held[0]) != len(literals) or any(
                 a is not b for a, b in zip(held[0], literals, strict=True)):
             held = self._literals = (literals, repr(literals))
-        return [f"level {level}, last {last}, inputs {lobes.serial}, literals {held[1]}",
+        return [f"level {level}, last {last}, inputs {getattr(lobes, 'serial', None)}, literals {held[1]}",
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
