@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 import pytest
@@ -336,3 +337,32 @@ def test_eye_rays_stop_at_the_cameras_far_clip_as_direct_does():
     ref = np.array(mi.render(mi.load_dict({**d, "integrator": {"type": "direct"}}), spp=1))
     assert (ref == 0).any() and (ref > 0).any()  # the clip plane crosses the floor in the image
     np.testing.assert_allclose(ours, ref, rtol=1e-5, atol=1e-7)
+
+
+def _rows_put_by_the_block(film, values) -> np.ndarray:
+    """The reference: the rows written through the block's own (filtered, atomic) put."""
+    w, h = film.size
+    pixel = dr.arange(mi.UInt32, w * h)
+    pos = mi.Point2f(mi.Float(pixel % w), mi.Float(pixel // w)) + mi.Point2f(film.offset)
+    film.block.put(pos, values)
+    return np.array(film.block.tensor())
+
+
+@pytest.mark.parametrize("rfilter", ["box", "gaussian"])
+def test_rows_written_to_the_film_equal_the_blocks_own_put(rfilter):
+    # A box filter's rows go straight into the block's tensor (no filter, no atomics); others are splatted.
+    from whitted_plugin.integrators.film import Film
+
+    sensor = mi.load_dict({"type": "perspective", "film": {"type": "hdrfilm", "width": 7, "height": 5,
+                                                           "rfilter": {"type": rfilter}}})
+    rng = np.random.default_rng(4)
+    values = [mi.Float(rng.random(35, dtype=np.float32)) for _ in range(5)]  # R, G, B, weight, depth
+    film = Film(sensor, ("depth",))
+    film.put_rows(0, 2, [dr.gather(mi.Float, v, dr.arange(mi.UInt32, 14)) for v in values])
+    film.put_rows(2, 5, [dr.gather(mi.Float, v, dr.arange(mi.UInt32, 21) + 14) for v in values])
+    assert film.box == (rfilter == "box")
+    written, reference = np.array(film.block.tensor()), _rows_put_by_the_block(Film(sensor, ("depth",)), values)
+    if rfilter == "box":
+        assert np.array_equal(written, reference)
+    else:  # splatted into the neighbours by atomic additions, whose order varies in the last bit
+        np.testing.assert_allclose(written, reference, rtol=1e-6)
