@@ -72,9 +72,20 @@ class Param:
     def grad_enabled(self) -> bool:
         return self.texture is None and dr.grad_enabled(self.value)
 
+    def tracked(self) -> bool:
+        """Whether kernels read the member as a variable (derivatives enabled on it; see ``_tracked``)."""
+        return self.texture is None and _tracked(self.value)
+
     def literal(self) -> tuple | None:
         """The constant that kernels hold (None for a texture, or where :meth:`eval` uses the member)."""
         return None if self.constant is None or _tracked(self.value) else tuple(self.constant)
+
+    def kernel_arrays(self) -> list:
+        """What :meth:`eval` reads in a kernel: the texture, or the value where it is tracked (a
+        constant is a Python value, baked into the kernel)."""
+        if self.texture is not None:
+            return [self.texture]
+        return [self.value] if _tracked(self.value) else []
 
     def max(self) -> float | None:
         """The largest channel of a constant; ``None`` for a texture (no scalar summary is taken of it)."""
@@ -127,9 +138,17 @@ class ScalarParam:
     def grad_enabled(self) -> bool:
         return dr.grad_enabled(self.value)
 
+    def tracked(self) -> bool:
+        """Whether kernels read the member as a variable (derivatives enabled on it; see ``_tracked``)."""
+        return _tracked(self.value)
+
     def literal(self) -> float | None:
         """The constant that kernels hold (None where :meth:`eval` uses the member)."""
         return None if _tracked(self.value) else self.constant
+
+    def kernel_arrays(self) -> list:
+        """What :meth:`eval` reads in a kernel: the value where it is tracked, else nothing."""
+        return [self.value] if _tracked(self.value) else []
 
     def changed(self, keys) -> bool:
         hit = self.name in keys

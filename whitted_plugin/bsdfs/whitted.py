@@ -7,6 +7,10 @@ import mitsuba as mi
 
 from .. import optics
 from ..props import Param, ScalarParam, read_param
+from ..untraversed import Holder, held
+
+# The Python state of the BSDF, kept out of Dr.Jit's traversal (see whitted_plugin.untraversed).
+_HELD = ("c_r", "c_p", "c_p_derived", "k_s", "k_t", "exponent", "eta", "fresnel", "glossy_reflection", "lobe_index")
 
 
 def define() -> type:
@@ -80,8 +84,12 @@ def define() -> type:
         carries the delta lobe's derivative for ``prb`` (see ``_delta_gradients``).
         """
 
+        c_r, c_p, c_p_derived, k_s, k_t, exponent, eta, fresnel, glossy_reflection, lobe_index = (
+            held(name) for name in _HELD)
+
         def __init__(self, props: mi.Properties):
             super().__init__(props)
+            self._held = Holder()
             self.c_r = read_param(props, "diffuse_reflectance", 0.5)
             self.c_p = read_param(props, "specular_reflectance", None)
             # Without a specular_reflectance, c_p follows the seed's rule 1 - max(c_r) wherever c_r
@@ -98,6 +106,17 @@ def define() -> type:
             self.glossy_reflection = bool(props.get("glossy_reflection", False))  # read by integrators/glossy.py
             self._check()
             self._set_components()
+            self._keep_arrays()
+
+        def _keep_arrays(self) -> None:
+            # What a frozen caller's recording must find as inputs, the only traversed attribute: the
+            # textures and the values that the kernels read (tracked ones; enabling derivatives on one
+            # without params.update() makes the recording fail, and the caller trace plainly); and
+            # what it keys its recordings by (literals()).
+            params = (self.c_r, self.c_p, self.k_s, self.k_t, self.exponent, self.eta)
+            self._arrays = [a for p in params if p is not None for a in p.kernel_arrays()]
+            self._held.literals = self._literals()
+            self._held.tracked = self._tracked()
 
         def _derived_c_p(self) -> float:
             return max(0.0, 1.0 - self.c_r.max())
@@ -141,7 +160,17 @@ def define() -> type:
             the options): a frozen caller (the integrator's replayed step) keys its recordings by them,
             since ``params.update()`` changes them without changing any traversed array's layout. A
             parameter with derivatives enabled is a variable in the kernels: its value keys nothing, so
-            that an optimisation step replays the recordings."""
+            that an optimisation step replays the recordings. Kept since the last change or the last
+            change of which parameters are tracked (the caller asks at every depth of the tree)."""
+            if self._held.tracked != self._tracked():
+                self._keep_arrays()
+            return self._held.literals
+
+        def _tracked(self) -> tuple:
+            return tuple(p is not None and p.tracked() for p in (self.c_r, self.c_p, self.k_s, self.k_t,
+                                                                  self.exponent, self.eta))
+
+        def _literals(self) -> tuple:
             colours = tuple(None if p is None else p.literal() for p in (self.c_r, self.c_p, self.k_s, self.k_t))
             return (colours, self.exponent.literal(), self.eta.literal(), self.fresnel, self.c_p_derived,
                     tuple(int(f) for f in self.m_components))
@@ -157,6 +186,7 @@ def define() -> type:
                 param.changed(keys)
             self._check()
             self._set_components()
+            self._keep_arrays()
 
         # -- the lobes at an interaction -------------------------------------------------------
 

@@ -246,12 +246,23 @@ class Replay:
         return dL
 
 
+class TraceArgs:
+    """The arguments of a batch's replay ``(scene, table, lobes, ray, ids, seed)``, held as they are:
+    ``dr.custom`` copies the PyTrees among its arguments, and a copy of the light table and the lobes
+    is a new pair to the replay's recordings (keyed per pair), so each call would record anew."""
+
+    __slots__ = ("values",)
+
+    def __init__(self, *values):
+        self.values = values
+
+
 class TreeOp(dr.CustomOp):
     """A batch's radiance as a function of the scene parameters (``params``: the attached ones)."""
 
-    def eval(self, replay: Replay, trace_args: tuple, L: mi.Color3f, params: dict, state=None):
+    def eval(self, replay: Replay, trace_args: TraceArgs, L: mi.Color3f, params: dict, state=None):
         # ``state``: (time strata, the batch's stratum) in a moving scene, else None
-        self.replay, self.trace_args, self.state = replay, trace_args, state
+        self.replay, self.trace_args, self.state = replay, trace_args.values, state
         return mi.Color3f(L)
 
     def forward(self):

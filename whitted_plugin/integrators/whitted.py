@@ -10,8 +10,9 @@ import numpy as np
 
 from .. import settings
 from ..sampling import AdaptivePattern, FrameStats, pattern_for
+from ..untraversed import Holder, held
 from . import visibility
-from .adjoint import Replay, TreeOp, attached
+from .adjoint import Replay, TraceArgs, TreeOp, attached
 from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
@@ -70,17 +71,15 @@ def sample_ids(sampler: mi.Sampler) -> mi.UInt32:
     return a ^ (b << 8)
 
 
-class _Held:
-    """The integrator's per-scene caches, kept out of Dr.Jit's traversal: a frozen function that takes
-    the scene (the wavefront's replayed step) traverses its integrator's attributes on every call, and
-    these dataclasses (every shape, BSDF and emitter again) made each call a millisecond longer. So do
-    the settings and the last render's stats, dataclasses walked field by field (measured: 1.5 and
-    0.5 ms of a 4 ms traversal of the Cornell box; the backward replays 15 steps a frame)."""
+class _Held(Holder):
+    """The integrator's state and per-scene caches, kept out of Dr.Jit's traversal: a frozen function
+    that takes the scene (the wavefront's replayed step) traverses its integrator's attributes on
+    every call (the caches, with every shape, BSDF and emitter again, made each call a millisecond
+    longer; the settings and stats half a millisecond more; the backward replays 15 steps a frame).
+    See :mod:`whitted_plugin.untraversed`."""
 
     table: LightTable | None = None
     lobes: SceneLobes | None = None
-    config: settings.Config | None = None
-    stats: FrameStats | None = None
 
 
 def _blank(n: int, aovs) -> TraceResult:
@@ -95,12 +94,20 @@ def define() -> type:
     """Define the integrator class for the active Mitsuba variant."""
 
     class WhittedIntegrator(mi.SamplingIntegrator):
+        config = held("config")
+        pattern = held("pattern")
+        wavefront = held("wavefront")
+        stats = held("stats")
+        motion = held("motion")
+        replay = held("replay")
+        tree = held("tree")
+
         def __init__(self, props: mi.Properties):
             super().__init__(props)
+            self._held = _Held()  # the state below, and the scene's light table and lobes
             if not mi.is_rgb:
                 raise ValueError(f"whitted: the integrator traces RGB colour; variant {mi.variant()} is not "
                                  "supported (use llvm_ad_rgb or cuda_ad_rgb)")
-            self._held = _Held()  # the scene's light table and lobes, the settings and the stats
             self.config = settings.parse_properties(props)
             c = self.config
             self.pattern = pattern_for(c)
@@ -113,9 +120,6 @@ def define() -> type:
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
             self.replay = Replay(self.wavefront)  # the derivatives (render_forward, render_backward)
-
-        config = property(lambda self: self._held.config, lambda self, v: setattr(self._held, "config", v))
-        stats = property(lambda self: self._held.stats, lambda self, v: setattr(self._held, "stats", v))
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
@@ -197,7 +201,11 @@ def define() -> type:
                 strata = TimeStrata(scene, self.motion, self.config.time_samples) if self.motion else None
                 # A scene that moves between time strata within the frame is traced with the plain step:
                 # replays of the recorded step across those updates were measured wrong (a moving ball
-                # at 0.93x of the plain step's image; tests/core/test_frozen_step.py).
+                # at 0.93x of the plain step's image; tests/core/test_frozen_step.py). A cube over 4
+                # strata: the third stratum is wrong in about 3 runs of 8, exactly those where Dr.Jit
+                # replays its second recording there instead of recording a third (each is a failed
+                # dry run of the previous one); a sync after each stratum or auto_opaque off does not
+                # change it, and with Dr.Jit's debug log on it does not happen.
                 frozen, self.wavefront.freeze = self.wavefront.freeze, self.wavefront.freeze and strata is None
                 try:
                     image = render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
@@ -279,7 +287,7 @@ def define() -> type:
                     result.L = attach(result.L, trace_args)
                 else:
                     state = None if strata is None else (strata, strata.current)
-                    result.L = dr.custom(TreeOp, self.replay, trace_args, result.L, inputs, state)
+                    result.L = dr.custom(TreeOp, self.replay, TraceArgs(*trace_args), result.L, inputs, state)
                 return result
 
             frozen, self.wavefront.freeze = self.wavefront.freeze, self.wavefront.freeze and strata is None
