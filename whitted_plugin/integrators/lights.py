@@ -16,7 +16,7 @@ import mitsuba as mi
 
 from ..sampling.random import hash_2d
 from .glossy import GLOSSY, Glossy
-from .lobes import TRANSMISSION, SceneLobes
+from .lobes import SEED, TRANSMISSION, SceneLobes
 
 # Up to this many lights, each light's code is inlined with direct calls; more go through one loop
 # over the table with virtual calls, so that the kernel does not grow with the number of lights.
@@ -24,6 +24,12 @@ INLINE_LIGHTS = 8
 # Emitters whose sampling evaluates arrays eagerly (Mitsuba's timed_sunsky averages its sky over the
 # time window with jit_var_schedule), which a symbolic loop forbids: their strata run as an evaluated loop.
 EAGER_EMITTERS = {"TimedSunskyEmitter"}
+
+
+def _seed_attributes(bsdf: mi.BSDF, si: mi.SurfaceInteraction3f, active: mi.Bool):
+    """The seed model's highlight colour and exponent of one BSDF: both from one dispatch."""
+    return (bsdf.eval_attribute_3("specular_reflectance", si, active),
+            bsdf.eval_attribute_1("exponent", si, active))
 
 
 @dataclass
@@ -103,12 +109,22 @@ class Lighting:
             return L, rays
         ctx = mi.BSDFContext()
         ctx_glossy = mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY)
-        active = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-        if self.classic:
+        # What the scene's BSDFs answer per instance comes from its tables (lobes.Surfaces) where it
+        # can: the flags and whether the BSDF has the seed's model, without a virtual call each.
+        tables = lobes.surfaces()
+        flags = bsdf.flags() if tables is None else tables.at(tables.flags, bsdf, active)
+        active = active & mi.has_flag(flags, mi.BSDFFlags.Smooth)
+        # Where every BSDF of the scene has the seed's model, its formula replaces bsdf.eval (not called);
+        # where none has, the attributes are not looked up.
+        seed_everywhere = tables is not None and tables.seed is True
+        seed_somewhere = tables is None or tables.seed is not False
+        if self.classic and seed_somewhere:
             c_r = bsdf.eval_diffuse_reflectance(si, active) if c_r is None else c_r
-            c_p = bsdf.eval_attribute_3("specular_reflectance", si, active)
-            p = bsdf.eval_attribute_1("exponent", si, active)
-            seed_model = active & bsdf.has_attribute("exponent", active)
+            c_p, p = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _seed_attributes, si, active)
+            if tables is None:
+                seed_model = active & bsdf.has_attribute("exponent", active)
+            else:
+                seed_model = active & ((flags & SEED) != 0)
         def light(emitter, k, j, side, L, rays):
             """One shadow sample: stratum j of a side x side grid on ``emitter``, table entry k."""
             u = hash_2d(slot, seed, depth, k)
@@ -117,18 +133,21 @@ class Lighting:
             ds, c_l = emitter.sample_direction(si, sample, active)
             c_l *= dr.square(inv)  # average over the light's strata
             wo = si.to_local(ds.d)
-            f = bsdf.eval(ctx, si, wo, active)
+            f = None if self.classic and seed_everywhere else bsdf.eval(ctx, si, wo, active)
             if mis is not None:  # the glossy part, MIS-weighted against the glossy rays
                 f_g, p_g = bsdf.eval_pdf(ctx_glossy, si, wo, active & mis)
                 f_g = glossy.glossy_value(bsdf, f_g, si, wo, active & mis)  # principled: less its diffuse part
                 w_l = glossy.light_weight(ds.pdf, p_g, mi.Float(side * side), ds.delta)
                 f = dr.select(active & mis, dr.maximum(f - (1.0 - w_l) * f_g, 0.0), f)
-            if self.classic:
+            if self.classic and seed_somewhere:
                 # The seed's model for the whitted BSDF; other BSDFs keep their shape without the 1/pi.
                 h = dr.normalize(wo + si.wi)
                 front = (mi.Frame3f.cos_theta(si.wi) > 0) & (wo.z > 0)
                 seed_f = c_r * dr.maximum(wo.z, 0.0) + c_p * dr.power(dr.maximum(h.z, 0.0), p)
-                f = dr.select(seed_model, dr.select(front, seed_f, 0.0), dr.pi * f)
+                # (where every BSDF has the model, a lane without it is inactive: its light adds 0 either way)
+                f = dr.select(seed_model, dr.select(front, seed_f, 0.0), 0.0 if f is None else dr.pi * f)
+            elif self.classic:
+                f = dr.pi * f
             value = f * c_l
             lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
             shadow, n = self.visibility(scene, lobes, si, ds, lit)

@@ -30,6 +30,11 @@ log = logging.getLogger("whitted_plugin")
 
 DELTA = int(mi.BSDFFlags.DeltaReflection) | int(mi.BSDFFlags.DeltaTransmission)
 TRANSMISSION = int(mi.BSDFFlags.DeltaTransmission)
+# The per-BSDF table (:class:`Surfaces`): a BSDF's flags, and this bit where it answers the seed's
+# classic model (``has_attribute("exponent")``); BSDFFlags use the bits below it.
+SEED = 1 << 31
+# Its component table: bit k where component k is a lobe of DELTA, bit 16 + k where one of TRANSMISSION.
+COMPONENT_BITS = {DELTA: 0, TRANSMISSION: 16}
 
 
 def has_any(flags, bits: int):
@@ -130,6 +135,54 @@ def _expand(node: Node, si, mode, types, active) -> list[Lobe]:
 
 
 @dataclass
+class Surfaces:
+    """What each of a scene's BSDFs answers per instance, looked up at a hit by the BSDF pointer's
+    registry id instead of a virtual call per question (:meth:`SceneLobes.surfaces`).
+
+    ``flags``: the BSDF's flags, with :data:`SEED` where it has the classic model's attributes;
+    ``components``: which of its components are delta lobes (:data:`COMPONENT_BITS`); ``seed``:
+    whether all (True), none (False) or some (None) of the scene's BSDFs have the classic model;
+    ``snapshot``: the flags the tables were built from (a BSDF whose lobes changed since then, by a
+    parameter update, makes them stale: the virtual calls answer instead)."""
+
+    flags: mi.UInt32
+    components: mi.UInt32
+    seed: bool | None
+    snapshot: tuple
+
+    def at(self, table: mi.UInt32, bsdf: mi.BSDFPtr, active) -> mi.UInt32:
+        """``table``'s entry for each lane's BSDF (0 where ``active`` is false or there is none)."""
+        rid = dr.reinterpret_array(mi.UInt32, bsdf)
+        return dr.gather(mi.UInt32, table, rid, active & (rid < dr.width(table)))
+
+
+def _snapshot(bsdfs: list) -> tuple:
+    return tuple((int(b.flags()), tuple(int(b.flags(k)) for k in range(b.component_count()))) for b in bsdfs)
+
+
+def build_surfaces(bsdfs: list) -> Surfaces | None:
+    """The per-BSDF tables of ``bsdfs`` (None where a delta component lies beyond the table's 16 bits)."""
+    if not bsdfs:
+        return None
+    ids = [int(dr.reinterpret_array(mi.UInt32, mi.BSDFPtr(b)).numpy()[0]) for b in bsdfs]
+    flags = [0] * (max(ids) + 1)
+    components = [0] * (max(ids) + 1)
+    seeds = []
+    for rid, bsdf in zip(ids, bsdfs, strict=True):
+        seed = bool(dr.all(mi.Bool(bsdf.has_attribute("exponent", mi.Bool(True)))))
+        seeds.append(seed)
+        flags[rid] = int(bsdf.flags()) | (SEED if seed else 0)
+        for k in range(bsdf.component_count()):
+            for types, shift in COMPONENT_BITS.items():
+                if has_any(bsdf.flags(k), types):
+                    if k >= 16:
+                        return None
+                    components[rid] |= 1 << (shift + k)
+    seed = True if all(seeds) else False if not any(seeds) else None
+    return Surfaces(mi.UInt32(flags), mi.UInt32(components), seed, _snapshot(bsdfs))
+
+
+@dataclass
 class SceneLobes:
     """What the ray tree needs to know about a scene's surfaces, found once per scene.
 
@@ -147,17 +200,34 @@ class SceneLobes:
     key: tuple = ()
     shapes: list = field(default_factory=list)  # held by whoever caches this under ``key``
     visibility: Any = None  # the scene's per-ray visibility flags (a .visibility.Visibility), None: none
+    tables: Surfaces | None = None  # per-BSDF answers (see :meth:`surfaces`)
+
+    def surfaces(self) -> Surfaces | None:
+        """The per-BSDF tables, where they hold what the BSDFs answer now (None: ask them)."""
+        if self.tables is None or _snapshot(self.bsdfs) != self.tables.snapshot:
+            return None
+        return self.tables
 
     def lobes(self, si, bsdf, mode, types, active) -> list[Lobe]:
-        """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer)."""
-        active = active & has_any(bsdf.flags(), types)
+        """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer).
+
+        With the per-BSDF tables each component is sampled only at the hits whose BSDF has it as a
+        lobe of ``types`` (elsewhere the sample is invalid either way)."""
+        tables = self.surfaces()
+        if tables is None:
+            active = active & has_any(bsdf.flags(), types)
+        else:
+            active = active & has_any(tables.at(tables.flags, bsdf, active), types)
+        owned = None if tables is None or types not in COMPONENT_BITS else tables.at(tables.components, bsdf, active)
         plain = active
         per_bsdf = []
         for obj, tree in self.expanded:
             mine = active & (bsdf == mi.BSDFPtr(obj))
             plain = plain & ~mine
             per_bsdf.append(_expand(tree, si, mode, types, mine))
-        out = [_sample_component(bsdf, k, si, mode, types, plain) for k in self.components]
+        out = [_sample_component(bsdf, k, si, mode, types,
+                                 plain if owned is None else plain & ((owned >> (COMPONENT_BITS[types] + k)) & 1 != 0))
+               for k in self.components]
         for expansion in per_bsdf:
             for k, lobe in enumerate(expansion):
                 if k == len(out):
@@ -202,4 +272,5 @@ def scene_lobes(scene: mi.Scene) -> SceneLobes:
             expanded.append((bsdf, tree))
             continue
         components |= {k for k in range(bsdf.component_count()) if has_any(bsdf.flags(k), DELTA)}
-    return SceneLobes(tuple(sorted(components)), expanded, null, bsdfs, list(dict.fromkeys(notes)))
+    return SceneLobes(tuple(sorted(components)), expanded, null, bsdfs, list(dict.fromkeys(notes)),
+                      tables=build_surfaces(bsdfs))

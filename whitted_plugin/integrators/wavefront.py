@@ -402,7 +402,9 @@ class Wavefront:
                                              child_kind(vis, si, ray, wo))))
         if not lobes.null:
             return children
-        active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
+        tables = lobes.surfaces()
+        active = hit & mi.has_flag(bsdf.flags() if tables is None else tables.at(tables.flags, bsdf, hit),
+                                   mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)
         live = active & (dr.max(beta) > self.min_weight)
         children.append((live, Queue(si.spawn_ray(ray.d).o, ray.d, beta, queue.slot, queue.pdf, queue.ref,
