@@ -112,7 +112,7 @@ class Lighting:
         # What the scene's BSDFs answer per instance comes from its tables (lobes.Surfaces) where it
         # can: the flags and whether the BSDF has the seed's model, without a virtual call each.
         tables = lobes.surfaces()
-        flags = bsdf.flags() if tables is None else tables.at(tables.flags, bsdf, active)
+        flags = bsdf.flags() if tables is None else tables.at(bsdf, active)
         active = active & mi.has_flag(flags, mi.BSDFFlags.Smooth)
         # Where every BSDF of the scene has the seed's model, its formula replaces bsdf.eval (not called);
         # where none has, the attributes are not looked up.

@@ -33,8 +33,6 @@ TRANSMISSION = int(mi.BSDFFlags.DeltaTransmission)
 # The per-BSDF table (:class:`Surfaces`): a BSDF's flags, and this bit where it answers the seed's
 # classic model (``has_attribute("exponent")``); BSDFFlags use the bits below it.
 SEED = 1 << 31
-# Its component table: bit k where component k is a lobe of DELTA, bit 16 + k where one of TRANSMISSION.
-COMPONENT_BITS = {DELTA: 0, TRANSMISSION: 16}
 
 
 def has_any(flags, bits: int):
@@ -117,6 +115,26 @@ def _sample_component(bsdf, k: int, si, mode, types, active) -> Lobe:
     return Lobe(mi.Color3f(w), si.to_world(bs.wo), valid)
 
 
+def _own_samples(bsdf: mi.BSDF, ks: tuple, si, mode, types: int, active) -> list:
+    """One BSDF's samples of the components ``ks`` (as :func:`_sample_component` takes them, before
+    the world frame): those that are not one of its lobes of ``types`` are zero (an invalid lobe)."""
+    out = []
+    for k in ks:
+        if k < bsdf.component_count() and has_any(bsdf.flags(k), types):
+            bs, w = bsdf.sample(mi.BSDFContext(mode, types, k), si, 0.5, mi.Point2f(0.5), active)
+            out.append((bs.wo, bs.pdf, mi.UInt32(bs.sampled_type), mi.Color3f(w)))
+        else:
+            out.append((dr.zeros(mi.Vector3f), dr.zeros(mi.Float), dr.zeros(mi.UInt32), dr.zeros(mi.Color3f)))
+    return out
+
+
+def _sample_components(bsdf, ks: tuple, si, mode, types: int, active) -> list[Lobe]:
+    """:func:`_sample_component` for each of ``ks``, the same lobes, from one dispatch over the BSDFs
+    (each samples only its own delta components) instead of one virtual call per component."""
+    samples = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _own_samples, ks, si, mode, types, active)
+    return [Lobe(w, si.to_world(wo), active & (pdf > 0) & has_any(sampled, types)) for wo, pdf, sampled, w in samples]
+
+
 def _expand(node: Node, si, mode, types, active) -> list[Lobe]:
     if node.kind == "leaf":
         return [_sample_component(node.bsdf, k, si, mode, types, active)
@@ -137,23 +155,22 @@ def _expand(node: Node, si, mode, types, active) -> list[Lobe]:
 @dataclass
 class Surfaces:
     """What each of a scene's BSDFs answers per instance, looked up at a hit by the BSDF pointer's
-    registry id instead of a virtual call per question (:meth:`SceneLobes.surfaces`).
+    registry id instead of a virtual call (:meth:`SceneLobes.surfaces`).
 
-    ``flags``: the BSDF's flags, with :data:`SEED` where it has the classic model's attributes;
-    ``components``: which of its components are delta lobes (:data:`COMPONENT_BITS`); ``seed``:
-    whether all (True), none (False) or some (None) of the scene's BSDFs have the classic model;
-    ``snapshot``: the flags the tables were built from (a BSDF whose lobes changed since then, by a
-    parameter update, makes them stale: the virtual calls answer instead)."""
+    ``flags``: the BSDF's flags, with :data:`SEED` where it has the classic model's attributes
+    (``has_attribute("exponent")``); ``seed``: whether all (True), none (False) or some (None) of
+    the scene's BSDFs have it;
+    ``snapshot``: the flags the table was built from (a BSDF whose lobes changed since then, by a
+    parameter update, makes it stale: the virtual calls answer instead)."""
 
     flags: mi.UInt32
-    components: mi.UInt32
     seed: bool | None
     snapshot: tuple
 
-    def at(self, table: mi.UInt32, bsdf: mi.BSDFPtr, active) -> mi.UInt32:
-        """``table``'s entry for each lane's BSDF (0 where ``active`` is false or there is none)."""
+    def at(self, bsdf: mi.BSDFPtr, active) -> mi.UInt32:
+        """The flags entry of each lane's BSDF (0 where ``active`` is false or there is none)."""
         rid = dr.reinterpret_array(mi.UInt32, bsdf)
-        return dr.gather(mi.UInt32, table, rid, active & (rid < dr.width(table)))
+        return dr.gather(mi.UInt32, self.flags, rid, active & (rid < dr.width(self.flags)))
 
 
 def _snapshot(bsdfs: list) -> tuple:
@@ -161,25 +178,18 @@ def _snapshot(bsdfs: list) -> tuple:
 
 
 def build_surfaces(bsdfs: list) -> Surfaces | None:
-    """The per-BSDF tables of ``bsdfs`` (None where a delta component lies beyond the table's 16 bits)."""
+    """The per-BSDF table of ``bsdfs`` (None for a scene without BSDFs)."""
     if not bsdfs:
         return None
     ids = [int(dr.reinterpret_array(mi.UInt32, mi.BSDFPtr(b)).numpy()[0]) for b in bsdfs]
     flags = [0] * (max(ids) + 1)
-    components = [0] * (max(ids) + 1)
     seeds = []
     for rid, bsdf in zip(ids, bsdfs, strict=True):
         seed = bool(dr.all(mi.Bool(bsdf.has_attribute("exponent", mi.Bool(True)))))
         seeds.append(seed)
         flags[rid] = int(bsdf.flags()) | (SEED if seed else 0)
-        for k in range(bsdf.component_count()):
-            for types, shift in COMPONENT_BITS.items():
-                if has_any(bsdf.flags(k), types):
-                    if k >= 16:
-                        return None
-                    components[rid] |= 1 << (shift + k)
     seed = True if all(seeds) else False if not any(seeds) else None
-    return Surfaces(mi.UInt32(flags), mi.UInt32(components), seed, _snapshot(bsdfs))
+    return Surfaces(mi.UInt32(flags), seed, _snapshot(bsdfs))
 
 
 @dataclass
@@ -211,23 +221,23 @@ class SceneLobes:
     def lobes(self, si, bsdf, mode, types, active) -> list[Lobe]:
         """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer).
 
-        With the per-BSDF tables each component is sampled only at the hits whose BSDF has it as a
-        lobe of ``types`` (elsewhere the sample is invalid either way)."""
+        With the per-BSDF table (:meth:`surfaces`) the flags come from it and the plain BSDFs' components
+        from one dispatch, each BSDF sampling only its own (elsewhere the sample is invalid either way)."""
         tables = self.surfaces()
         if tables is None:
             active = active & has_any(bsdf.flags(), types)
         else:
-            active = active & has_any(tables.at(tables.flags, bsdf, active), types)
-        owned = None if tables is None or types not in COMPONENT_BITS else tables.at(tables.components, bsdf, active)
+            active = active & has_any(tables.at(bsdf, active), types)
         plain = active
         per_bsdf = []
         for obj, tree in self.expanded:
             mine = active & (bsdf == mi.BSDFPtr(obj))
             plain = plain & ~mine
             per_bsdf.append(_expand(tree, si, mode, types, mine))
-        out = [_sample_component(bsdf, k, si, mode, types,
-                                 plain if owned is None else plain & ((owned >> (COMPONENT_BITS[types] + k)) & 1 != 0))
-               for k in self.components]
+        if tables is None:
+            out = [_sample_component(bsdf, k, si, mode, types, plain) for k in self.components]
+        else:
+            out = _sample_components(bsdf, self.components, si, mode, types, plain)
         for expansion in per_bsdf:
             for k, lobe in enumerate(expansion):
                 if k == len(out):

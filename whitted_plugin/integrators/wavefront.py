@@ -403,7 +403,7 @@ class Wavefront:
         if not lobes.null:
             return children
         tables = lobes.surfaces()
-        active = hit & mi.has_flag(bsdf.flags() if tables is None else tables.at(tables.flags, bsdf, hit),
+        active = hit & mi.has_flag(bsdf.flags() if tables is None else tables.at(bsdf, hit),
                                    mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)
         live = active & (dr.max(beta) > self.min_weight)
