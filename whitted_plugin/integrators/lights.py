@@ -229,7 +229,8 @@ class Lighting:
             t = dr.zeros(mi.Color3f, dr.width(hit))
             for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Importance, TRANSMISSION, hit):
                 t += dr.select(lobe.valid, lobe.weight, 0.0)
-            t += bsdf.eval_null_transmission(si, hit)
+            if lobes.null:  # (no surface of the scene has a null lobe: its transmission is 0, not looked up)
+                t += bsdf.eval_null_transmission(si, hit)
             if lobes.visibility is not None and lobes.visibility.shadow:  # casts no shadow: passes unattenuated
                 t = dr.select(lobes.visibility.shadow_passes(si, hit), 1.0, t)
             T = dr.select(hit, T * t, T)
