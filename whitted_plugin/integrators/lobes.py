@@ -211,6 +211,7 @@ class SceneLobes:
     shapes: list = field(default_factory=list)  # held by whoever caches this under ``key``
     visibility: Any = None  # the scene's per-ray visibility flags (a .visibility.Visibility), None: none
     tables: Surfaces | None = None  # per-BSDF answers (see :meth:`surfaces`)
+    emitting: bool = True  # whether some shape of the scene emits (False: only the environment can be seen)
 
     def surfaces(self) -> Surfaces | None:
         """The per-BSDF tables, where they hold what the BSDFs answer now (None: ask them)."""
@@ -283,4 +284,4 @@ def scene_lobes(scene: mi.Scene) -> SceneLobes:
             continue
         components |= {k for k in range(bsdf.component_count()) if has_any(bsdf.flags(k), DELTA)}
     return SceneLobes(tuple(sorted(components)), expanded, null, bsdfs, list(dict.fromkeys(notes)),
-                      tables=build_surfaces(bsdfs))
+                      tables=build_surfaces(bsdfs), emitting=any(shape.emitter() is not None for shape in shapes))

@@ -328,7 +328,7 @@ class Wavefront:
         # local illumination by shadow rays, and the ambient term.
         contrib = dr.zeros(mi.Color3f, dr.width(si))
         shown = not (first and self.hide_emitters)
-        emitted = si.emitter(scene).eval(si) if shown or "emission" in self.aovs else None
+        emitted = self._emitted(scene, lobes, si, hit) if shown or "emission" in self.aovs else None
         if shown:
             contrib += emitted
         # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
@@ -360,6 +360,17 @@ class Wavefront:
         if evaluate:
             dr.eval(contrib, cast, parts, first_hit, clear)
         return contrib, cast, parts, first_hit, clear
+
+    @staticmethod
+    def _emitted(scene: mi.Scene, lobes: SceneLobes, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Color3f:
+        """The emission seen along each ray (``si.emitter(scene).eval(si)``). Where no shape of the scene
+        emits, only the environment can, on a miss: called directly instead of a dispatch over the emitters."""
+        if lobes.emitting:
+            return si.emitter(scene).eval(si)
+        env = scene.environment()
+        if env is None:
+            return dr.zeros(mi.Color3f, dr.width(si))
+        return dr.select(hit, 0.0, env.eval(si, ~hit))
 
     def _shape_table(self, scene: mi.Scene) -> mi.Float:
         """A table from Dr.Jit's registry ids (what a shape pointer holds in a JIT variant) to 1 +
