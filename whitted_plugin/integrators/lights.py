@@ -32,6 +32,11 @@ def _seed_attributes(bsdf: mi.BSDF, si: mi.SurfaceInteraction3f, active: mi.Bool
             bsdf.eval_attribute_1("exponent", si, active))
 
 
+def _seed_colours(bsdf: mi.BSDF, si: mi.SurfaceInteraction3f, active: mi.Bool):
+    """One BSDF's diffuse colour c_r and the seed model's (c_p, p)."""
+    return bsdf.eval_diffuse_reflectance(si, active), _seed_attributes(bsdf, si, active)
+
+
 @dataclass
 class LightTable:
     """Shadow-sample table: for entry k, the emitter, its stratum and the side of its strata grid.
@@ -83,13 +88,24 @@ class Lighting:
         self.max_segments = max_segments
         self.glossy = glossy if glossy is not None and glossy.depth > 0 else None  # the glossy rays, if any
 
+    def seed_colours(self, table: LightTable, lobes: SceneLobes, bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f,
+                     hit: mi.Bool):
+        """``(c_r, (c_p, p))`` at the hits, from one dispatch, where :meth:`direct` looks up the seed model's
+        colours (classic shading, some light, some BSDF with the model: pass them to it as ``c_r`` and
+        ``seed_terms``); None elsewhere."""
+        tables = lobes.surfaces()
+        if not self.classic or table.count == 0 or tables is None or tables.seed is False:
+            return None
+        return dr.dispatch(dr.select(hit, bsdf, dr.zeros(mi.BSDFPtr)), _seed_colours, si, hit)
+
     def direct(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, si: mi.SurfaceInteraction3f,
                bsdf: mi.BSDFPtr, slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool,
-               c_r: mi.Color3f | None = None, queue=None, level: int = 0):
+               c_r: mi.Color3f | None = None, queue=None, level: int = 0, seed_terms=None):
         """Light reflected towards ``si.wi`` by the smooth lobes; returns (radiance, shadow rays cast).
 
         ``lobes``: the scene's delta lobes (transmissive shadows pass through them); ``c_r``, the
-        diffuse colour at ``si``, saves a lookup when the caller has it (classic shading).
+        diffuse colour at ``si``, saves a lookup when the caller has it (classic shading), as
+        ``seed_terms``, the seed model's ``(c_p, p)`` (:meth:`seed_colours`), does.
         With glossy rays (:mod:`.glossy`), ``queue`` (the rays that found ``si``) and ``level``
         (their depth in the tree) give the MIS weights: the glossy part of the BSDF at hits that
         spawn glossy rays, and a correction ``(w_b - 1) L_e`` of the emission a glossy ray found.
@@ -120,7 +136,10 @@ class Lighting:
         seed_somewhere = tables is None or tables.seed is not False
         if self.classic and seed_somewhere:
             c_r = bsdf.eval_diffuse_reflectance(si, active) if c_r is None else c_r
-            c_p, p = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _seed_attributes, si, active)
+            if seed_terms is None:
+                c_p, p = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _seed_attributes, si, active)
+            else:
+                c_p, p = seed_terms
             if tables is None:
                 seed_model = active & bsdf.has_attribute("exponent", active)
             else:

@@ -332,11 +332,15 @@ class Wavefront:
         if shown:
             contrib += emitted
         # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
-        c_r = None
-        if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
+        # In classic shading c_r comes with the seed model's c_p and p, from one dispatch (where it can).
+        c_r, seed_terms = None, None
+        colours = self.lighting.seed_colours(table, lobes, bsdf, si, hit)
+        if colours is not None:
+            c_r, seed_terms = colours
+        elif self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
             c_r = bsdf.eval_diffuse_reflectance(si, hit)
         local, shadow_rays = self.lighting.direct(
-            scene, table, lobes, si, bsdf, queue.slot, seed, depth, hit, c_r, queue, level)
+            scene, table, lobes, si, bsdf, queue.slot, seed, depth, hit, c_r, queue, level, seed_terms)
         contrib += local
         if self.has_ambient:
             contrib += self.ambient * c_r
