@@ -16,7 +16,7 @@ import mitsuba as mi
 
 from ..sampling.random import hash_2d
 from .glossy import GLOSSY, Glossy
-from .lobes import TRANSMISSION, SceneLobes
+from .lobes import SEED, TRANSMISSION, SceneLobes
 
 # Up to this many lights, each light's code is inlined with direct calls; more go through one loop
 # over the table with virtual calls, so that the kernel does not grow with the number of lights.
@@ -24,6 +24,17 @@ INLINE_LIGHTS = 8
 # Emitters whose sampling evaluates arrays eagerly (Mitsuba's timed_sunsky averages its sky over the
 # time window with jit_var_schedule), which a symbolic loop forbids: their strata run as an evaluated loop.
 EAGER_EMITTERS = {"TimedSunskyEmitter"}
+
+
+def _seed_attributes(bsdf: mi.BSDF, si: mi.SurfaceInteraction3f, active: mi.Bool):
+    """The seed model's highlight colour and exponent of one BSDF: both from one dispatch."""
+    return (bsdf.eval_attribute_3("specular_reflectance", si, active),
+            bsdf.eval_attribute_1("exponent", si, active))
+
+
+def _seed_colours(bsdf: mi.BSDF, si: mi.SurfaceInteraction3f, active: mi.Bool):
+    """One BSDF's diffuse colour c_r and the seed model's (c_p, p)."""
+    return bsdf.eval_diffuse_reflectance(si, active), _seed_attributes(bsdf, si, active)
 
 
 @dataclass
@@ -77,13 +88,24 @@ class Lighting:
         self.max_segments = max_segments
         self.glossy = glossy if glossy is not None and glossy.depth > 0 else None  # the glossy rays, if any
 
+    def seed_colours(self, table: LightTable, lobes: SceneLobes, bsdf: mi.BSDFPtr, si: mi.SurfaceInteraction3f,
+                     hit: mi.Bool):
+        """``(c_r, (c_p, p))`` at the hits, from one dispatch, where :meth:`direct` looks up the seed model's
+        colours (classic shading, some light, some BSDF with the model: pass them to it as ``c_r`` and
+        ``seed_terms``); None elsewhere."""
+        tables = lobes.surfaces()
+        if not self.classic or table.count == 0 or tables is None or tables.seed is False:
+            return None
+        return dr.dispatch(dr.select(hit, bsdf, dr.zeros(mi.BSDFPtr)), _seed_colours, si, hit)
+
     def direct(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, si: mi.SurfaceInteraction3f,
                bsdf: mi.BSDFPtr, slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool,
-               c_r: mi.Color3f | None = None, queue=None, level: int = 0):
+               c_r: mi.Color3f | None = None, queue=None, level: int = 0, seed_terms=None):
         """Light reflected towards ``si.wi`` by the smooth lobes; returns (radiance, shadow rays cast).
 
         ``lobes``: the scene's delta lobes (transmissive shadows pass through them); ``c_r``, the
-        diffuse colour at ``si``, saves a lookup when the caller has it (classic shading).
+        diffuse colour at ``si``, saves a lookup when the caller has it (classic shading), as
+        ``seed_terms``, the seed model's ``(c_p, p)`` (:meth:`seed_colours`), does.
         With glossy rays (:mod:`.glossy`), ``queue`` (the rays that found ``si``) and ``level``
         (their depth in the tree) give the MIS weights: the glossy part of the BSDF at hits that
         spawn glossy rays, and a correction ``(w_b - 1) L_e`` of the emission a glossy ray found.
@@ -103,12 +125,25 @@ class Lighting:
             return L, rays
         ctx = mi.BSDFContext()
         ctx_glossy = mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY)
-        active = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-        if self.classic:
+        # What the scene's BSDFs answer per instance comes from its tables (lobes.Surfaces) where it
+        # can: the flags and whether the BSDF has the seed's model, without a virtual call each.
+        tables = lobes.surfaces()
+        flags = bsdf.flags() if tables is None else tables.at(bsdf, active)
+        active = active & mi.has_flag(flags, mi.BSDFFlags.Smooth)
+        # Where every BSDF of the scene has the seed's model, its formula replaces bsdf.eval (not called);
+        # where none has, the attributes are not looked up.
+        seed_everywhere = tables is not None and tables.seed is True
+        seed_somewhere = tables is None or tables.seed is not False
+        if self.classic and seed_somewhere:
             c_r = bsdf.eval_diffuse_reflectance(si, active) if c_r is None else c_r
-            c_p = bsdf.eval_attribute_3("specular_reflectance", si, active)
-            p = bsdf.eval_attribute_1("exponent", si, active)
-            seed_model = active & bsdf.has_attribute("exponent", active)
+            if seed_terms is None:
+                c_p, p = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _seed_attributes, si, active)
+            else:
+                c_p, p = seed_terms
+            if tables is None:
+                seed_model = active & bsdf.has_attribute("exponent", active)
+            else:
+                seed_model = active & ((flags & SEED) != 0)
         def light(emitter, k, j, side, L, rays):
             """One shadow sample: stratum j of a side x side grid on ``emitter``, table entry k."""
             u = hash_2d(slot, seed, depth, k)
@@ -117,18 +152,21 @@ class Lighting:
             ds, c_l = emitter.sample_direction(si, sample, active)
             c_l *= dr.square(inv)  # average over the light's strata
             wo = si.to_local(ds.d)
-            f = bsdf.eval(ctx, si, wo, active)
+            f = None if self.classic and seed_everywhere else bsdf.eval(ctx, si, wo, active)
             if mis is not None:  # the glossy part, MIS-weighted against the glossy rays
                 f_g, p_g = bsdf.eval_pdf(ctx_glossy, si, wo, active & mis)
                 f_g = glossy.glossy_value(bsdf, f_g, si, wo, active & mis)  # principled: less its diffuse part
                 w_l = glossy.light_weight(ds.pdf, p_g, mi.Float(side * side), ds.delta)
                 f = dr.select(active & mis, dr.maximum(f - (1.0 - w_l) * f_g, 0.0), f)
-            if self.classic:
+            if self.classic and seed_somewhere:
                 # The seed's model for the whitted BSDF; other BSDFs keep their shape without the 1/pi.
                 h = dr.normalize(wo + si.wi)
                 front = (mi.Frame3f.cos_theta(si.wi) > 0) & (wo.z > 0)
                 seed_f = c_r * dr.maximum(wo.z, 0.0) + c_p * dr.power(dr.maximum(h.z, 0.0), p)
-                f = dr.select(seed_model, dr.select(front, seed_f, 0.0), dr.pi * f)
+                # (where every BSDF has the model, a lane without it is inactive: its light adds 0 either way)
+                f = dr.select(seed_model, dr.select(front, seed_f, 0.0), 0.0 if f is None else dr.pi * f)
+            elif self.classic:
+                f = dr.pi * f
             value = f * c_l
             lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
             shadow, n = self.visibility(scene, lobes, si, ds, lit)
@@ -216,7 +254,8 @@ class Lighting:
             t = dr.zeros(mi.Color3f, dr.width(hit))
             for lobe in lobes.lobes(si, bsdf, mi.TransportMode.Importance, TRANSMISSION, hit):
                 t += dr.select(lobe.valid, lobe.weight, 0.0)
-            t += bsdf.eval_null_transmission(si, hit)
+            if lobes.null:  # (no surface of the scene has a null lobe: its transmission is 0, not looked up)
+                t += bsdf.eval_null_transmission(si, hit)
             if lobes.visibility is not None and lobes.visibility.shadow:  # casts no shadow: passes unattenuated
                 t = dr.select(lobes.visibility.shadow_passes(si, hit), 1.0, t)
             T = dr.select(hit, T * t, T)

@@ -369,15 +369,19 @@ class Wavefront:
         # local illumination by shadow rays, and the ambient term.
         contrib = dr.zeros(mi.Color3f, dr.width(si))
         shown = not (first and self.hide_emitters)
-        emitted = si.emitter(scene).eval(si) if shown or "emission" in self.aovs else None
+        emitted = self._emitted(scene, lobes, si, hit) if shown or "emission" in self.aovs else None
         if shown:
             contrib += emitted
         # The diffuse colour c_r is looked up once for the ambient term, the seed's model and the AOV.
-        c_r = None
-        if self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
+        # In classic shading c_r comes with the seed model's c_p and p, from one dispatch (where it can).
+        c_r, seed_terms = None, None
+        colours = self.lighting.seed_colours(table, lobes, bsdf, si, hit)
+        if colours is not None:
+            c_r, seed_terms = colours
+        elif self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
             c_r = bsdf.eval_diffuse_reflectance(si, hit)
         local, shadow_rays = self.lighting.direct(
-            scene, table, lobes, si, bsdf, queue.slot, seed, depth, hit, c_r, queue, level)
+            scene, table, lobes, si, bsdf, queue.slot, seed, depth, hit, c_r, queue, level, seed_terms)
         contrib += local
         if self.has_ambient:
             contrib += self.ambient * c_r
@@ -401,6 +405,17 @@ class Wavefront:
         if evaluate:
             dr.eval(contrib, cast, parts, first_hit, clear)
         return contrib, cast, parts, first_hit, clear
+
+    @staticmethod
+    def _emitted(scene: mi.Scene, lobes: SceneLobes, si: mi.SurfaceInteraction3f, hit: mi.Bool) -> mi.Color3f:
+        """The emission seen along each ray (``si.emitter(scene).eval(si)``). Where no shape of the scene
+        emits, only the environment can, on a miss: called directly instead of a dispatch over the emitters."""
+        if lobes.emitting:
+            return si.emitter(scene).eval(si)
+        env = scene.environment()
+        if env is None:
+            return dr.zeros(mi.Color3f, dr.width(si))
+        return dr.select(hit, 0.0, env.eval(si, ~hit))
 
     def _shape_table(self, scene: mi.Scene) -> mi.Float:
         """A table from Dr.Jit's registry ids (what a shape pointer holds in a JIT variant) to 1 +
@@ -443,7 +458,9 @@ class Wavefront:
                                              child_kind(vis, si, ray, wo))))
         if not lobes.null:
             return children
-        active = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
+        tables = lobes.surfaces()
+        active = hit & mi.has_flag(bsdf.flags() if tables is None else tables.at(bsdf, hit),
+                                   mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)
         live = active & (dr.max(beta) > self.min_weight)
         children.append((live, Queue(si.spawn_ray(ray.d).o, ray.d, beta, queue.slot, queue.pdf, queue.ref,
