@@ -31,6 +31,7 @@ def test_the_frozen_step_renders_bit_identical_images_at_every_width_it_replays(
     for scene, res in zip(scenes, (12, 20), strict=True):
         frozen, plain = render_both(scene)
         assert frozen.shape == (res, res, 3 + 9)  # RGB and the AOVs
+        assert not scene.integrator().wavefront._unfrozen  # recorded, not traced anew after a failed recording
         assert np.array_equal(frozen, plain)
 
 

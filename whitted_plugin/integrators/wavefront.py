@@ -312,7 +312,9 @@ class Wavefront:
             _build_sampling_tables(table.emitters)
             arrays = {"emitter": table.emitter, "stratum": table.stratum, "side": table.side} if table.count else {}
             vis = lobes.visibility
-            slim_lobes = _slim(lobes, visibility=vis if vis is None else _slim(vis, table=vis.table))
+            surfaces = lobes.tables
+            slim_lobes = _slim(lobes, visibility=vis if vis is None else _slim(vis, table=vis.table),
+                               tables=surfaces if surfaces is None else _slim(surfaces, flags=surfaces.flags))
             slim_lobes.serial = next(_INPUTS_SERIAL)
             self._inputs = (table, lobes, _slim(table, **arrays), slim_lobes)
         return self._inputs[2], self._inputs[3]
