@@ -70,6 +70,7 @@ class Replay:
         self.freeze = True  # replay recorded steps where the wavefront allows (False: trace every depth)
         self._frozen: dict = {}  # the frozen sweep steps, by name (_frozen_fn)
         self._unfrozen: set = set()  # the keys of the scene lobes whose adjoint step could not be recorded
+        self._states: dict = {}  # the recordings' keys of this sweep, by (phase, last) (_state)
 
     def _step(self, scene, table, lobes, ray, queue, depth: int, seed, last: bool):
         """The primal's own per-depth step (:meth:`.wavefront.Wavefront.step`, not replayed), outputs
@@ -98,6 +99,7 @@ class Replay:
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)
         root = dr.arange(mi.UInt32, n)
         levels = []
+        self._states.clear()  # (what keys them may have changed since the last sweep: params.update())
         children, inputs = self._children, (table, lobes)
         if freeze and self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
             children, inputs = self._frozen_fn("children"), wf._frozen_inputs(table, lobes)
@@ -151,20 +153,29 @@ class Replay:
         recording Dr.Jit's dry run rejects on every call: it would record anew each time)."""
         return self.freeze and self.wavefront.can_freeze(table, ray) and len(table.groups) <= INLINE_LIGHTS
 
+    def _state(self, scene, table, lobes, queue, seed, depth, level: int, last: bool) -> list:
+        """:meth:`.wavefront.Wavefront.frozen_state`, made once per sweep and phase: it depends on the
+        phase and on what the scene's BSDFs bake in (fixed during a sweep), and asking the BSDFs at
+        every call cost 0.7 ms a call (15 calls a backward pass on the classic scene)."""
+        key = (level, last)
+        if key not in self._states:
+            self._states[key] = self.wavefront.frozen_state(scene, table, lobes, queue, seed, depth, level, last)
+        return self._states[key]
+
     def _frozen_fn(self, name: str):
         """:meth:`_children` or :meth:`_adjoint` (``name``) as a frozen function (``dr.freeze``, which
         records an AD traversal too), keyed as the wavefront's own frozen step is; made on first use.
         Literal outputs are made computed (:func:`.wavefront._computed`): a zero gradient replayed as
         recorded would keep the recording's width."""
         if name not in self._frozen:
-            ref, wf = weakref.ref(self), weakref.ref(self.wavefront)
+            ref = weakref.ref(self)
             if name == "children":  # (scene, table, lobes, queue, seed, depth, level, eye, index_table)
                 frozen = dr.freeze(lambda *a: _computed(ref()._children(*a), a[3].slot),
-                                   state_fn=lambda *a: wf().frozen_state(*a[:7], False),
+                                   state_fn=lambda *a: ref()._state(*a[:7], False),
                                    limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
             else:  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
                 frozen = dr.freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
-                                   state_fn=lambda *a: wf().frozen_state(*a[:4], *a[7:11]),
+                                   state_fn=lambda *a: ref()._state(*a[:4], *a[7:11]),
                                    limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
 
             def without_collection(*args):  # as the wavefront's frozen step (see there)
