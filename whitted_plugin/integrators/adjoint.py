@@ -35,7 +35,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .lights import INLINE_LIGHTS, LightTable
-from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _queue_type
+from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type
 
 log = logging.getLogger("whitted_plugin")
 
@@ -59,39 +59,6 @@ def _leaf_queue(Queue, queue):
     for f in FIELDS:
         dr.enable_grad(getattr(q, f))
     return q
-
-
-def _compact(parts, Queue, root: mi.UInt32):
-    """The next depth's queue from the children of all kinds (as :func:`.wavefront._next_level` places
-    them: the kinds in order, each kind's rays in lane order), each of its rays' sample index (its
-    parent's ``root``) and the child links; ``(None, None, links)`` where no child lives.
-
-    One scatter writes each next ray's source (kind and parent lane) and one kernel gathers every
-    field and the root from it: scattering each kind's fields and roots apart took four kernels a
-    depth (a scatter into a target that an earlier scatter left dirty evaluates it first)."""
-    if not parts:
-        return None, None, []
-    n = dr.width(parts[0][0])
-    live = dr.concat([mi.UInt32(m) for m, _ in parts])
-    place = dr.prefix_sum(live)
-    end = len(parts) * n - 1
-    total = (dr.gather(mi.UInt32, place, end) + dr.gather(mi.UInt32, live, end))[0]  # the one read
-    lane = dr.arange(mi.UInt32, n)
-    links = [(dr.gather(mi.UInt32, place, lane + k * n), m) for k, (m, _) in enumerate(parts)]
-    if total == 0:
-        return None, None, links
-    source = dr.empty(mi.UInt32, total)  # every element is written: kind * n + parent lane
-    dr.scatter(source, dr.arange(mi.UInt32, len(parts) * n), place, live != 0)
-    kind, parent = source // n, source % n
-    queue = Queue()
-    for name, tp in Queue.DRJIT_STRUCT.items():
-        value = dr.gather(tp, getattr(parts[0][1], name), parent)
-        for k in range(1, len(parts)):
-            value = dr.select(kind == k, dr.gather(tp, getattr(parts[k][1], name), parent, kind == k), value)
-        setattr(queue, name, value)
-    nxt = dr.gather(mi.UInt32, root, parent)
-    dr.eval(queue, nxt)
-    return queue, nxt, links
 
 
 class Replay:
@@ -146,10 +113,14 @@ class Replay:
                 parts = children(scene, *inputs, queue, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), eye,
                                  index_table)
                 dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
-                child, nxt, links = _compact(parts, Queue, root)
+                child, links = _next_level(parts, Queue)
                 levels.append((queue, root, links))
                 if child is None:
                     break
+                nxt = dr.empty(mi.UInt32, dr.width(child))
+                for pos, live in links:
+                    dr.scatter(nxt, root, pos, live)
+                dr.eval(nxt)
                 queue, root = child, nxt
         self.peak_lanes = sum(dr.width(q.o) for q, _, _ in levels)
         return Queue, levels
