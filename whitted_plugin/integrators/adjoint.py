@@ -27,7 +27,6 @@ film, the sampling patterns and anything after the render are plain Dr.Jit AD on
 
 from __future__ import annotations
 
-import gc
 import logging
 import weakref
 
@@ -35,7 +34,7 @@ import drjit as dr
 import mitsuba as mi
 
 from .lights import INLINE_LIGHTS, LightTable
-from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type
+from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type, freeze
 
 log = logging.getLogger("whitted_plugin")
 
@@ -170,24 +169,11 @@ class Replay:
         if name not in self._frozen:
             ref = weakref.ref(self)
             if name == "children":  # (scene, table, lobes, queue, seed, depth, level, eye, index_table)
-                frozen = dr.freeze(lambda *a: _computed(ref()._children(*a), a[3].slot),
-                                   state_fn=lambda *a: ref()._state(*a[:7], False),
-                                   limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
+                self._frozen[name] = freeze(lambda *a: _computed(ref()._children(*a), a[3].slot),
+                                            lambda *a: ref()._state(*a[:7], False), FROZEN_LIMIT)
             else:  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
-                frozen = dr.freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
-                                   state_fn=lambda *a: ref()._state(*a[:4], *a[7:11]),
-                                   limit=FROZEN_LIMIT, warn_after=FROZEN_LIMIT)
-
-            def without_collection(*args):  # as the wavefront's frozen step (see there)
-                enabled = gc.isenabled()
-                gc.disable()
-                try:
-                    return frozen(*args)
-                finally:
-                    if enabled:
-                        gc.enable()
-
-            self._frozen[name] = without_collection
+                self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
+                                            lambda *a: ref()._state(*a[:4], *a[7:11]), FROZEN_LIMIT)
         return self._frozen[name]
 
     def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f, freeze: bool = True) -> None:

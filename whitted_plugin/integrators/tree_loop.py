@@ -22,7 +22,6 @@ What the loop cannot do falls back to the wavefront (:meth:`TreeLoop.unsupported
 from __future__ import annotations
 
 import functools
-import gc
 import logging
 import weakref
 
@@ -31,7 +30,7 @@ import mitsuba as mi
 
 from .lights import LightTable
 from .lobes import DELTA, Node, SceneLobes, has_any
-from .wavefront import TraceResult, Wavefront, _computed, _Level, _next_level, _queue_type
+from .wavefront import TraceResult, Wavefront, _computed, _Level, _next_level, _queue_type, freeze
 
 log = logging.getLogger("whitted_plugin")
 
@@ -202,19 +201,7 @@ class TreeLoop:
             def state(scene, table, lobes, queue, seed, root, *rest):
                 return ref().wavefront.frozen_state(scene, table, lobes, queue, seed, None, root, False)
 
-            frozen = dr.freeze(lambda *args: _computed(ref().walk(*args), args[3].slot), state_fn=state,
-                               limit=8, warn_after=8)
-
-            def without_collection(*args):
-                enabled = gc.isenabled()
-                gc.disable()
-                try:
-                    return frozen(*args)
-                finally:
-                    if enabled:
-                        gc.enable()
-
-            self._frozen = without_collection
+            self._frozen = freeze(lambda *args: _computed(ref().walk(*args), args[3].slot), state, 8)
         return self._frozen
 
     def walk(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, root: int,

@@ -176,6 +176,25 @@ def _computed(tree, key: mi.UInt32):
     return fix(tree)
 
 
+def freeze(fn, state_fn, limit: int):
+    """``fn`` as a frozen function (``dr.freeze``, keyed besides its arguments by ``state_fn``, at most
+    ``limit`` recordings), called with Python's cyclic collector held off: a collection during a
+    recording frees unrelated objects (an earlier scene), whose release Dr.Jit cannot record, and the
+    process aborts (``enqueue_host_func(): this function cannot be recorded``)."""
+    frozen = dr.freeze(fn, state_fn=state_fn, limit=limit, warn_after=limit)
+
+    def without_collection(*args):
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return frozen(*args)
+        finally:
+            if enabled:
+                gc.enable()
+
+    return without_collection
+
+
 class Wavefront:
     """Traces the Whitted ray tree of a batch of primary rays."""
 
@@ -281,25 +300,11 @@ class Wavefront:
 
         It holds this object only weakly: a strong reference would make a cycle through the
         recording that Python's collector cannot see, and keep the scene's arrays alive. Python's
-        cyclic collector is held off while it runs: a collection during a recording frees unrelated
-        objects (an earlier scene), whose release Dr.Jit cannot record, and the process aborts
-        (``enqueue_host_func(): this function cannot be recorded``)."""
+        cyclic collector is held off while it runs (:func:`freeze`)."""
         if self._frozen is None:
             ref = weakref.ref(self)
-            frozen = dr.freeze(lambda *args: _computed(ref().step(*args), args[3].slot),
-                               state_fn=lambda *args: ref().frozen_state(*args), limit=FROZEN_LIMIT,
-                               warn_after=FROZEN_LIMIT)
-
-            def without_collection(*args):
-                enabled = gc.isenabled()
-                gc.disable()
-                try:
-                    return frozen(*args)
-                finally:
-                    if enabled:
-                        gc.enable()
-
-            self._frozen = without_collection
+            self._frozen = freeze(lambda *args: _computed(ref().step(*args), args[3].slot),
+                                  lambda *args: ref().frozen_state(*args), FROZEN_LIMIT)
         return self._frozen
 
     def _frozen_inputs(self, table: LightTable, lobes: SceneLobes):
