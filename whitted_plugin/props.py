@@ -19,6 +19,13 @@ import drjit as dr
 import mitsuba as mi
 
 
+def _per_lane(dtype, value, si):
+    """``value`` (one element) gathered for every lane of ``si``: its adjoint is then a scatter-add
+    reduced inside the kernel that differentiates the lanes, not a broadcast's separate sum (Dr.Jit
+    reduces a broadcast's adjoint with kernels of their own, several launches per channel)."""
+    return dr.gather(dtype, value, dr.zeros(mi.UInt32, dr.width(si.p)))
+
+
 def _tracked(value) -> bool:
     """Whether derivatives were enabled on the member ``value``, even inside ``dr.suspend_grad()`` (where
     ``dr.grad_enabled`` says no, but the member keeps its AD index). A tracked member is used as a
@@ -66,7 +73,7 @@ class Param:
         if self.texture is not None:
             return mi.Color3f(self.texture.eval(si, active))
         if _tracked(self.value):
-            return mi.Color3f(self.value)
+            return _per_lane(mi.Color3f, self.value, si)
         return mi.Color3f(*self.constant)
 
     def grad_enabled(self) -> bool:
@@ -131,9 +138,12 @@ class ScalarParam:
         self.constant = float(value)
         self.value = mi.Float(self.constant)
 
-    def eval(self):
-        """The value: a Python float (a literal in the kernel) unless gradients are enabled on it."""
-        return mi.Float(self.value) if _tracked(self.value) else self.constant
+    def eval(self, si: mi.SurfaceInteraction3f | None = None):
+        """The value: a Python float (a literal in the kernel) unless gradients are enabled on it (then
+        one per lane of ``si`` where given, see ``_per_lane``)."""
+        if not _tracked(self.value):
+            return self.constant
+        return mi.Float(self.value) if si is None else _per_lane(mi.Float, self.value, si)
 
     def grad_enabled(self) -> bool:
         return dr.grad_enabled(self.value)

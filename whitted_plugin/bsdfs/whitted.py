@@ -202,7 +202,7 @@ def define() -> type:
 
         def _delta_weights(self, si, active):
             """Mirror weight R, refraction weight T and the relative index n_i/n_t at the interaction."""
-            eta = self.eta.eval()
+            eta = self.eta.eval(si)
             cos_i = mi.Frame3f.cos_theta(si.wi)
             eta_rel = dr.select(cos_i > 0, 1.0 / eta, eta)
             tir = 1.0 - dr.square(eta_rel) * (1.0 - dr.square(cos_i)) < 0.0
@@ -231,7 +231,7 @@ def define() -> type:
             if self._enabled(ctx, "diffuse", mi.BSDFFlags.DiffuseReflection):
                 value += self.c_r.eval(si, front) * dr.inv_pi
             if self._enabled(ctx, "glossy", mi.BSDFFlags.GlossyReflection):
-                p = self.exponent.eval()
+                p = self.exponent.eval(si)
                 h = dr.normalize(si.wi + wo)
                 lobe = (p + 8.0) / (8.0 * dr.pi) * self._glossy_power(dr.maximum(h.z, 0.0), p)
                 value += self._highlight_colour(si, front) * lobe
@@ -290,7 +290,7 @@ def define() -> type:
             (w_d, w_g), (p_r, p_t, p_s), (R, T, eta_rel) = self._lobe_probs(ctx, si, active)
             bs = dr.zeros(mi.BSDFSample3f)
             cos_i = mi.Frame3f.cos_theta(si.wi)
-            p = self.exponent.eval()
+            p = self.exponent.eval(si)
             p_det = dr.detach(p) if not isinstance(p, float) else p
 
             pick_r = active & (sample1 < p_r)
@@ -392,7 +392,7 @@ def define() -> type:
         def pdf(self, ctx, si, wo, active=True):
             # A sampling density: detached, like the selection probabilities it is made of.
             (w_d, w_g), (_, _, p_s), _ = self._lobe_probs(ctx, si, active)
-            p = self.exponent.eval()
+            p = self.exponent.eval(si)
             p = dr.detach(p) if not isinstance(p, float) else p
             return dr.detach(dr.select(active, p_s * self._smooth_pdf(si, wo, w_d, w_g, p), 0.0))
 
@@ -408,9 +408,9 @@ def define() -> type:
 
         def eval_attribute_1(self, name, si, active=True):
             if name == "exponent":
-                return mi.Float(self.exponent.eval())
+                return mi.Float(self.exponent.eval(si))
             if name == "eta":
-                return mi.Float(self.eta.eval())
+                return mi.Float(self.eta.eval(si))
             return mi.Float(0.0)
 
         def eval_attribute_3(self, name, si, active=True):
