@@ -155,14 +155,16 @@ def test_ctrl_c_stops_the_cli_after_the_current_pass_and_writes_nothing(tmp_path
     out = tmp_path / "big.exr"
     proc = subprocess.Popen(
         [sys.executable, "-m", "whitted_plugin.cli.main", "render", str(root / "usd_scenes" / "whitted_1980.xml"),
-         "-o", str(out), "--resolution", "256x256", "--spp", "64", "--memory-budget", "16M"],
+         "-o", str(out), "--resolution", "256x256", "--spp", "1024", "--memory-budget", "16M"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err: list[str] = []
     reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
     reader.start()
     deadline = time.time() + 120
-    while time.time() < deadline and "rendering" not in "".join(err):  # the bar appears after 0.5 s
+    # The bar appears after 0.5 s; the render (2,048 passes, tens of seconds) must still be running then.
+    while time.time() < deadline and "rendering" not in "".join(err) and proc.poll() is None:
         time.sleep(0.05)
+    assert proc.poll() is None, "the render ended before it could be interrupted: " + "".join(err)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=120)
     reader.join(timeout=10)
