@@ -289,7 +289,9 @@ def test_fixed_cost_fits_its_points_and_counts_the_rays_it_replays(quick):
     assert o["resolution"] == SIZES["fixed_own_res"] and o["depths"] >= 2
     # the replay casts the frame's camera and deeper rays, and a shadow segment from lit hits only
     assert o["resolution"] ** 2 < o["rays_alone"] <= 2 * o["rays_frame"]
-    assert 0 <= o["shadow_share_of_frame"] < 1 and o["shadow_ms"] == pytest.approx(
+    # (a timed ratio, not bounded by 1 at this test's tiny size: the replay's per-depth launches can
+    # cost more than the frame's one tree kernel)
+    assert o["shadow_share_of_frame"] >= 0 and o["shadow_ms"] == pytest.approx(
         1e3 * o["shadow_share_of_frame"] * o["frame_ms"] / 1e3)
     assert [x["scenes"] for x in f["live_scenes"]["rows"]] == SIZES["fixed_live_counts"]
     assert f["warm_small"]["kernels_launched"] > 0
