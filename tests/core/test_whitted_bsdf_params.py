@@ -244,3 +244,32 @@ def test_prb_gradient_of_a_textured_diffuse_colour_matches_finite_differences():
     print(f"textured c_r: prb {grad:.6g}, finite differences {fd:.6g}, relative error {grad / fd - 1:+.4f}")
     # Measured: -0.25 %; before: +10.5 % (prb's mirror samples took dc_r of the smooth lobes' eval).
     assert grad == pytest.approx(fd, rel=0.01)
+
+
+def _mirror_ball_scene(reflectivity: float, transmittance: float = 0.0) -> mi.Scene:
+    return mi.load_dict({
+        "type": "scene", "integrator": {"type": "whitted", "max_depth": 4},
+        "sensor": {"type": "perspective", "to_world": mi.ScalarTransform4f().look_at([0, 0, 4], [0, 0, 0], [0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": 24, "height": 24, "rfilter": {"type": "box"}}},
+        "ball": {"type": "sphere", "bsdf": {"type": "whitted_bsdf", "diffuse_reflectance": 0.2,
+                                            "reflectivity": reflectivity, "transmittance": transmittance}},
+        "floor": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, 0, -2]).scale(5),
+                  "bsdf": {"type": "diffuse"}},
+        "light": {"type": "point", "position": [1, 2, 3], "intensity": 20.0},
+        "env": {"type": "constant", "radiance": 0.5}})
+
+
+def test_an_update_that_adds_or_removes_a_lobe_renders_as_a_freshly_loaded_scene():
+    # The integrator caches what the scene's surfaces spawn (their delta lobes): a reflectivity or a
+    # transmittance set from 0 adds a mirror or a refraction lobe, which a stale cache missed (the
+    # updated ball rendered without its reflection, 0.4 off). The reference is the scene loaded anew.
+    scene = _mirror_ball_scene(0.0)
+    mi.render(scene, seed=0)
+    params = mi.traverse(scene)
+    for reflectivity, transmittance in ((0.8, 0.0), (0.3, 0.6), (0.0, 0.0)):
+        params["ball.bsdf.reflectivity"] = mi.Color3f(reflectivity)
+        params["ball.bsdf.transmittance"] = mi.Color3f(transmittance)
+        params.update()
+        updated = np.array(mi.render(scene, seed=0))
+        fresh = np.array(mi.render(_mirror_ball_scene(reflectivity, transmittance), seed=0))
+        assert np.array_equal(updated, fresh), (reflectivity, transmittance)

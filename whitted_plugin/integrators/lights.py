@@ -93,7 +93,7 @@ class Lighting:
         """``(c_r, (c_p, p))`` at the hits, from one dispatch, where :meth:`direct` looks up the seed model's
         colours (classic shading, some light, some BSDF with the model: pass them to it as ``c_r`` and
         ``seed_terms``); None elsewhere."""
-        tables = lobes.surfaces()
+        tables = lobes.tables
         if not self.classic or table.count == 0 or tables is None or tables.seed is False:
             return None
         return dr.dispatch(dr.select(hit, bsdf, dr.zeros(mi.BSDFPtr)), _seed_colours, si, hit)
@@ -127,7 +127,7 @@ class Lighting:
         ctx_glossy = mi.BSDFContext(mi.TransportMode.Radiance, GLOSSY)
         # What the scene's BSDFs answer per instance comes from its tables (lobes.Surfaces) where it
         # can: the flags and whether the BSDF has the seed's model, without a virtual call each.
-        tables = lobes.surfaces()
+        tables = lobes.tables
         flags = bsdf.flags() if tables is None else tables.at(bsdf, active)
         active = active & mi.has_flag(flags, mi.BSDFFlags.Smooth)
         # Where every BSDF of the scene has the seed's model, its formula replaces bsdf.eval (not called);

@@ -26,6 +26,8 @@ from typing import Any
 import drjit as dr
 import mitsuba as mi
 
+from .shape_ids import registry_id
+
 log = logging.getLogger("whitted_plugin")
 
 DELTA = int(mi.BSDFFlags.DeltaReflection) | int(mi.BSDFFlags.DeltaTransmission)
@@ -155,17 +157,15 @@ def _expand(node: Node, si, mode, types, active) -> list[Lobe]:
 @dataclass
 class Surfaces:
     """What each of a scene's BSDFs answers per instance, looked up at a hit by the BSDF pointer's
-    registry id instead of a virtual call (:meth:`SceneLobes.surfaces`).
+    registry id instead of a virtual call (:attr:`SceneLobes.tables`).
 
     ``flags``: the BSDF's flags, with :data:`SEED` where it has the classic model's attributes
     (``has_attribute("exponent")``); ``seed``: whether all (True), none (False) or some (None) of
-    the scene's BSDFs have it;
-    ``snapshot``: the flags the table was built from (a BSDF whose lobes changed since then, by a
-    parameter update, makes it stale: the virtual calls answer instead)."""
+    the scene's BSDFs have it. (A parameter update that changes a BSDF's lobes changes the scene's
+    :func:`surface_key`, and the tables are built anew.)"""
 
     flags: mi.UInt32
     seed: bool | None
-    snapshot: tuple
 
     def at(self, bsdf: mi.BSDFPtr, active) -> mi.UInt32:
         """The flags entry of each lane's BSDF (0 where ``active`` is false or there is none)."""
@@ -173,15 +173,20 @@ class Surfaces:
         return dr.gather(mi.UInt32, self.flags, rid, active & (rid < dr.width(self.flags)))
 
 
-def _snapshot(bsdfs: list) -> tuple:
-    return tuple((int(b.flags()), tuple(int(b.flags(k)) for k in range(b.component_count()))) for b in bsdfs)
+def surface_key(shapes: list) -> tuple:
+    """What :func:`scene_lobes` depends on: the shapes, their BSDFs and the BSDFs' flags (a parameter
+    update can add or remove a lobe, e.g. a reflectivity set from 0: a cached answer would then miss
+    the mirror rays)."""
+    bsdfs = {id(b): b for b in (s.bsdf() for s in shapes)}
+    return (tuple(id(s) for s in shapes), tuple(bsdfs),
+            tuple((int(b.flags()), tuple(int(b.flags(k)) for k in range(b.component_count()))) for b in bsdfs.values()))
 
 
 def build_surfaces(bsdfs: list) -> Surfaces | None:
     """The per-BSDF table of ``bsdfs`` (None for a scene without BSDFs)."""
     if not bsdfs:
         return None
-    ids = [int(dr.reinterpret_array(mi.UInt32, mi.BSDFPtr(b)).numpy()[0]) for b in bsdfs]
+    ids = [registry_id(b) for b in bsdfs]
     flags = [0] * (max(ids) + 1)
     seeds = []
     for rid, bsdf in zip(ids, bsdfs, strict=True):
@@ -189,7 +194,7 @@ def build_surfaces(bsdfs: list) -> Surfaces | None:
         seeds.append(seed)
         flags[rid] = int(bsdf.flags()) | (SEED if seed else 0)
     seed = True if all(seeds) else False if not any(seeds) else None
-    return Surfaces(mi.UInt32(flags), seed, _snapshot(bsdfs))
+    return Surfaces(mi.UInt32(flags), seed)
 
 
 @dataclass
@@ -210,21 +215,15 @@ class SceneLobes:
     key: tuple = ()
     shapes: list = field(default_factory=list)  # held by whoever caches this under ``key``
     visibility: Any = None  # the scene's per-ray visibility flags (a .visibility.Visibility), None: none
-    tables: Surfaces | None = None  # per-BSDF answers (see :meth:`surfaces`)
+    tables: Surfaces | None = None  # per-BSDF answers (None: a scene without BSDFs; ask them)
     emitting: bool = True  # whether some shape of the scene emits (False: only the environment can be seen)
-
-    def surfaces(self) -> Surfaces | None:
-        """The per-BSDF tables, where they hold what the BSDFs answer now (None: ask them)."""
-        if self.tables is None or _snapshot(self.bsdfs) != self.tables.snapshot:
-            return None
-        return self.tables
 
     def lobes(self, si, bsdf, mode, types, active) -> list[Lobe]:
         """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer).
 
-        With the per-BSDF table (:meth:`surfaces`) the flags come from it and the plain BSDFs' components
+        With the per-BSDF table (:attr:`tables`) the flags come from it and the plain BSDFs' components
         from one dispatch, each BSDF sampling only its own (elsewhere the sample is invalid either way)."""
-        tables = self.surfaces()
+        tables = self.tables
         if tables is None:
             active = active & has_any(bsdf.flags(), types)
         else:

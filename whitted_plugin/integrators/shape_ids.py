@@ -11,9 +11,11 @@ import drjit as dr
 import mitsuba as mi
 
 
-def registry_id(shape: mi.Shape) -> int:
-    """The registry id of ``shape``: its index in the per-shape tables."""
-    return int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape)).numpy()[0])
+def registry_id(obj: mi.Shape | mi.BSDF) -> int:
+    """The registry id of a shape (its index in the per-shape tables) or of a BSDF (in the per-BSDF
+    table, :class:`.lobes.Surfaces`)."""
+    ptr = mi.BSDFPtr if isinstance(obj, mi.BSDF) else mi.ShapePtr
+    return int(dr.reinterpret_array(mi.UInt32, ptr(obj)).numpy()[0])
 
 
 def lookup(table, shape, instance, active):

@@ -465,7 +465,7 @@ class Wavefront:
                                              child_kind(vis, si, ray, wo))))
         if not lobes.null:
             return children
-        tables = lobes.surfaces()
+        tables = lobes.tables
         active = hit & mi.has_flag(bsdf.flags() if tables is None else tables.at(bsdf, hit),
                                    mi.BSDFFlags.Null)
         beta = queue.beta * bsdf.eval_null_transmission(si, active)

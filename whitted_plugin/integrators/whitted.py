@@ -18,7 +18,7 @@ from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
 from .glossy import notes as glossy_notes
 from .lights import Lighting, LightTable, build_light_table
-from .lobes import SceneLobes, scene_lobes
+from .lobes import SceneLobes, scene_lobes, surface_key
 from .motion import Motion, TimeStrata
 from .tree_loop import TreeLoop
 from .wavefront import TraceResult, Wavefront
@@ -140,9 +140,10 @@ def define() -> type:
 
         def scene_lobes(self, scene: mi.Scene) -> SceneLobes:
             """The scene's delta lobes and composites, rebuilt when its surfaces change (keyed by the
-            shapes and BSDFs, which the result holds). What is approximated is logged once."""
+            shapes, which the result holds, their BSDFs and the BSDFs' lobes: :func:`.lobes.surface_key`).
+            What is approximated is logged once."""
             shapes = list(scene.shapes())
-            key = tuple(id(s) for s in shapes) + tuple(id(s.bsdf()) for s in shapes)
+            key = surface_key(shapes)
             if self._held.lobes is None or self._held.lobes.key != key:
                 self._held.lobes = scene_lobes(scene)
                 self._held.lobes.key, self._held.lobes.shapes = key, shapes
