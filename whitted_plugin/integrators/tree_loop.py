@@ -30,7 +30,7 @@ import mitsuba as mi
 
 from .lights import LightTable
 from .lobes import DELTA, Node, SceneLobes, has_any
-from .wavefront import TraceResult, Wavefront, _computed, _Level, _next_level, _queue_type, freeze
+from .wavefront import TraceResult, Wavefront, _computed, _Level, _next_level, _queue_type, freeze, summed
 
 log = logging.getLogger("whitted_plugin")
 
@@ -178,18 +178,7 @@ class TreeLoop:
         if progress is not None:
             progress(1.0)
 
-        # Bottom-up over the wavefront's depths, as Wavefront.trace sums them.
-        L, rays = levels[-1].contrib, levels[-1].cast
-        for level in reversed(levels[:-1]):
-            L_up, rays_up = level.contrib, level.cast
-            for pos, live in level.links:
-                L_up += dr.gather(mi.Color3f, L, pos, live)
-                rays_up += dr.gather(mi.UInt32, rays, pos, live)
-            L, rays = L_up, rays_up
-            dr.eval(L, rays)
-        valid, t, normal, albedo, position, uv, emission, index = first_hit
-        return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays, position=position,
-                           uv=uv, emission=emission, shape_index=index)
+        return summed(levels, first_hit)  # bottom-up over the wavefront's depths, as Wavefront.trace sums them
 
     def frozen_walk(self):
         """:meth:`walk` recorded once per scene and input layout and replayed (``dr.freeze``), keyed as the

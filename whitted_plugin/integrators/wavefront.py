@@ -148,6 +148,25 @@ def _build_sampling_tables(emitters: list) -> None:
         dr.eval(emitter.sample_direction(it, mi.Point2f(0.5), True))
 
 
+def summed(levels: list[_Level], first_hit) -> TraceResult:
+    """The trees' result from their depths: bottom-up, each ray's total is its own contribution plus
+    its children's totals, gathered through the child links in order (a fixed order of additions, so
+    the same seed gives the same image); ``first_hit``: the eye rays' alpha and AOVs."""
+    L, rays, clear = levels[-1].contrib, levels[-1].cast, levels[-1].clear
+    for level in reversed(levels[:-1]):
+        L_up, rays_up, clear_up = level.contrib, level.cast, level.clear
+        for pos, live in level.links:
+            L_up += dr.gather(mi.Color3f, L, pos, live)
+            rays_up += dr.gather(mi.UInt32, rays, pos, live)
+            if clear_up is not None:
+                clear_up += dr.gather(mi.Float, clear, pos, live)
+        L, rays, clear = L_up, rays_up, clear_up
+        dr.eval(L, rays, clear)
+    valid, t, normal, albedo, position, uv, emission, index = first_hit
+    return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays, position=position,
+                       uv=uv, emission=emission, shape_index=index, alpha=None if clear is None else 1.0 - clear)
+
+
 def _computed(tree, key: mi.UInt32):
     """``tree`` (arrays, lists, tuples, queues) with every literal array replaced by a computed one.
 
@@ -263,20 +282,7 @@ class Wavefront:
             if queue is None:
                 break
 
-        # Bottom-up: each ray's total is its own contribution plus its children's totals.
-        L, rays, clear = levels[-1].contrib, levels[-1].cast, levels[-1].clear
-        for level in reversed(levels[:-1]):
-            L_up, rays_up, clear_up = level.contrib, level.cast, level.clear
-            for pos, live in level.links:
-                L_up += dr.gather(mi.Color3f, L, pos, live)
-                rays_up += dr.gather(mi.UInt32, rays, pos, live)
-                if clear_up is not None:
-                    clear_up += dr.gather(mi.Float, clear, pos, live)
-            L, rays, clear = L_up, rays_up, clear_up
-            dr.eval(L, rays, clear)
-        valid, t, normal, albedo, position, uv, emission, index = first_hit
-        return TraceResult(L=L, valid=valid, depth=t, normal=normal, albedo=albedo, rays=rays, position=position,
-                           uv=uv, emission=emission, shape_index=index, alpha=None if clear is None else 1.0 - clear)
+        return summed(levels, first_hit)
 
     def phase(self, depth: int) -> int:
         """A representative of ``depth`` for the Python-side choices of :meth:`step` (the same
