@@ -114,3 +114,23 @@ def test_min_weight_drops_faint_branches_and_changes_the_image_by_under_one_perc
     b = np.array(mi.render(scene_cut, spp=4, integrator=integrator_cut))
     assert integrator_cut.last_ray_count < exact.integrator().last_ray_count
     assert np.abs(a - b).max() < 1e-2 * a.max()
+
+
+def test_images_and_ray_counts_do_not_depend_on_the_dr_jit_thread_count():
+    """Dr.Jit's worker threads flush denormal floats to zero and the calling thread does not, so a
+    light term of denormal size must not decide whether a shadow ray is cast (it did: 4 rays and 12
+    pixels, by 1.9e-38, differed at this size between one thread and two)."""
+    from whitted_plugin.bench.common import classic_scene
+
+    scene = classic_scene((128, 128), max_depth=1)
+    threads = dr.thread_count()
+    runs = []
+    try:
+        for count in (max(threads, 2), 1):
+            dr.set_thread_count(count)
+            runs.append((np.array(mi.render(scene, spp=1, seed=0)), scene.integrator().stats.rays))
+    finally:
+        dr.set_thread_count(threads)
+    (many, rays_many), (one, rays_one) = runs
+    assert rays_many == rays_one
+    assert np.array_equal(many, one)

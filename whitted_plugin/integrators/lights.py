@@ -25,6 +25,12 @@ INLINE_LIGHTS = 8
 # time window with jit_var_schedule), which a symbolic loop forbids: their strata run as an evaluated loop.
 EAGER_EMITTERS = {"TimedSunskyEmitter"}
 
+# A light's term at or below this radiance is taken as zero, and casts no shadow ray: far below what
+# any film can show (a half float's smallest value is 6e-8), and far above the denormal floats that
+# Dr.Jit's worker threads flush to zero while the calling thread keeps them. Tested against 0, a
+# term of denormal size would decide a shadow ray differently with the Dr.Jit thread count.
+NEGLIGIBLE = 1e-20
+
 
 def _seed_attributes(bsdf: mi.BSDF, si: mi.SurfaceInteraction3f, active: mi.Bool):
     """The seed model's highlight colour and exponent of one BSDF: both from one dispatch."""
@@ -168,7 +174,7 @@ class Lighting:
             elif self.classic:
                 f = dr.pi * f
             value = f * c_l
-            lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
+            lit = active & (ds.pdf > 0) & (dr.max(value) > NEGLIGIBLE)
             shadow, n = self.visibility(scene, lobes, si, ds, lit)
             # Where the shadow ray is blocked the light adds nothing, even from an infinite emitter (0 x inf).
             return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
