@@ -144,6 +144,16 @@ def test_textured_floor_texels_match_finite_differences():
           "floor.bsdf.diffuse_reflectance.data", v, 0.05, 2e-3)
 
 
+def test_mesh_vertex_positions_in_the_shading_match_finite_differences(tmp_path):
+    # The back wall as a triangle mesh whose vertices move in depth: the plane tilts (its normal and the
+    # lighting turn) and the hit points slide along the rays, seen directly and in the mirror. Its edges
+    # stay outside the frame. Measured rel. error 2e-5.
+    (tmp_path / "wall.obj").write_text("v -4 -4 2.5\nv 4 -4 2.5\nv 4 4 2.5\nv -4 4 2.5\nf 1 3 2\nf 1 4 3\n")
+    wall = {"type": "obj", "filename": str(tmp_path / "wall.obj"), "face_normals": True, "bsdf": WALL["bsdf"]}
+    v = mi.Float(np.array([[0, 0, 0.3], [0.1, 0, -0.2], [0, 0.2, 0.4], [-0.1, 0, 0.1]], np.float32).ravel())
+    check(scene({"wall": wall, "mirror": MIRROR, "light": LIGHT}), "wall.vertex_positions", v, 1e-2, 2e-3)
+
+
 def test_forward_mode_equals_reverse_mode():
     # Dot-product test: <W, J v> from render_forward equals <J^T W, v> from render_backward (shadows through
     # transmissive surfaces: the replays' shadow loop, symbolic in reverse mode, evaluated in forward mode).
