@@ -62,12 +62,15 @@ def loss(image, W):
 def gradient(sc: mi.Scene, key: str, W, spp: int = 1):
     """Reverse mode: d loss / d params[key], through mi.render and dr.backward."""
     params = mi.traverse(sc)
-    dr.enable_grad(params[key])
+    # A variable of its own: some plugins (an envmap's ``data``) hand out a new array at each lookup.
+    x = type(params[key])(params[key])
+    dr.enable_grad(x)
+    params[key] = x
     params.update()
     image = mi.render(sc, params, seed=SEED + 1, seed_grad=SEED, spp=spp)
     dr.backward(loss(image, W))
-    g = dr.grad(params[key])
-    dr.disable_grad(params[key])
+    g = dr.grad(x)
+    params[key] = dr.detach(x)
     params.update()
     return g
 
@@ -152,6 +155,43 @@ def test_mesh_vertex_positions_in_the_shading_match_finite_differences(tmp_path)
     wall = {"type": "obj", "filename": str(tmp_path / "wall.obj"), "face_normals": True, "bsdf": WALL["bsdf"]}
     v = mi.Float(np.array([[0, 0, 0.3], [0.1, 0, -0.2], [0, 0.2, 0.4], [-0.1, 0, 0.1]], np.float32).ravel())
     check(scene({"wall": wall, "mirror": MIRROR, "light": LIGHT}), "wall.vertex_positions", v, 1e-2, 2e-3)
+
+
+def test_mitsuba_bsdfs_area_light_and_environment_texels_match_finite_differences():
+    # Mitsuba's own BSDFs (a dielectric, a conductor, a diffuse floor) and emitters: an area light's
+    # radiance (stratified shadow samples) and an environment map's texels, seen directly and through the
+    # glass and the mirror (the texels also shape the map's sampling table, so its shadow samples are
+    # left out: no surface here is lit by the map). Measured rel. errors 1e-5, 5e-6, 5e-8, 5e-6, 2e-6.
+    glass = {**GLASS, "bsdf": {"type": "dielectric", "int_ior": 1.4,
+                               "specular_transmittance": {"type": "rgb", "value": [0.9, 0.8, 0.7]}}}
+    mirror = {**MIRROR, "bsdf": {"type": "conductor", "material": "none",
+                                 "specular_reflectance": {"type": "rgb", "value": [0.7, 0.6, 0.5]}}}
+    floor = {"type": "rectangle", "to_world": T().translate([0, -0.7, 0]).rotate([1, 0, 0], -90).scale(8),
+             "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.5, 0.4, 0.3]}}}
+    area = {"type": "rectangle", "to_world": T().translate([0, 2.5, 0.5]).rotate([1, 0, 0], 90).scale(0.5),
+            "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [4.0, 3.0, 2.0]}}}
+    lit = scene({"glass": glass, "mirror": mirror, "floor": floor, "area": area},
+                {"type": "whitted", "max_depth": 6, "area_samples": 4})
+    steps = {"glass.bsdf.specular_transmittance.value": 1e-2, "mirror.bsdf.specular_reflectance.value": 1e-2,
+             "floor.bsdf.reflectance.value": 1e-2, "area.emitter.radiance.value": 0.1}
+    W = weights()
+    params = mi.traverse(lit)
+    for key in steps:  # one backward for all four
+        dr.enable_grad(params[key])
+    params.update()
+    dr.backward(loss(mi.render(lit, params, seed=SEED + 1, seed_grad=SEED), W))
+    analytic = {key: inner(dr.grad(params[key]), DIRECTION) for key in steps}
+    for key in steps:
+        dr.disable_grad(params[key])
+    params.update()
+    for key, h in steps.items():
+        fd = central_difference(lit, key, DIRECTION, W, h)
+        assert abs(fd) > 1e-3
+        assert analytic[key] == pytest.approx(fd, rel=1e-3), (key, analytic[key], fd)
+    texels = np.random.default_rng(4).uniform(0.2, 1.0, (8, 16, 3)).astype(np.float32)
+    seen = scene({"env": {"type": "envmap", "bitmap": mi.Bitmap(texels)}, "glass": glass, "mirror": mirror})
+    v = mi.TensorXf(np.random.default_rng(5).normal(size=dr.shape(mi.traverse(seen)["env.data"])).astype(np.float32))
+    check(seen, "env.data", v, 1e-2, 1e-3)
 
 
 def test_forward_mode_equals_reverse_mode():
