@@ -43,7 +43,8 @@ class LightTable:
 
     ``groups`` lists, per light, (emitter, first entry, side of its strata grid); ``emitters`` holds
     every emitter of the scene it was built for (so that their identities key a cache safely);
-    ``key`` is that cache key, set by whoever caches the table.
+    ``key`` is that cache key, set by whoever caches the table; ``buffer``, the last occluders per
+    entry (:mod:`.light_buffer`), set by the integrator where its ``light_buffer`` setting is on.
     """
 
     emitter: mi.UInt32
@@ -53,6 +54,7 @@ class LightTable:
     groups: list
     emitters: list
     key: tuple = ()
+    buffer: object = None  # the shadow cache (:class:`.light_buffer.LightBuffer`), where light_buffer is on
 
     @property
     def eager(self) -> bool:
@@ -169,7 +171,7 @@ class Lighting:
                 f = dr.pi * f
             value = f * c_l
             lit = active & (ds.pdf > 0) & (dr.max(value) > 0)
-            shadow, n = self.visibility(scene, lobes, si, ds, lit)
+            shadow, n = self.visibility(scene, lobes, si, ds, lit, table.buffer, k, level == 0)
             # Where the shadow ray is blocked the light adds nothing, even from an infinite emitter (0 x inf).
             return L + dr.select(lit & (shadow > 0), value * shadow, 0.0), rays + n
 
@@ -207,15 +209,20 @@ class Lighting:
                                    mode="evaluated" if eager or tracked else None)
         return L, rays
 
-    def visibility(self, scene, lobes, si, ds, active):
-        """Shadow factor S in [0, 1] (per channel when shadows are transmissive), and rays cast."""
+    def visibility(self, scene, lobes, si, ds, active, buffer=None, k=None, eye: bool = False):
+        """Shadow factor S in [0, 1] (per channel when shadows are transmissive), and rays cast; an
+        opaque shadow ray asks ``buffer`` (:mod:`.light_buffer`, table entry ``k``, ``eye``: at the eye
+        rays' hits) where given, the same answer found through its cached occluder first."""
         ray = si.spawn_ray_to(ds.p)
         if not self.transmissive:
             vis = lobes.visibility
             if vis is not None and vis.shadow:  # shapes that cast no shadow are passed through
                 blocked, n = vis.occluded(scene, ray, active)
                 return dr.select(blocked, 0.0, mi.Color3f(1.0)), n
-            blocked = scene.ray_test(ray, active)
+            if buffer is None or dr.grad_enabled(ray):
+                blocked = scene.ray_test(ray, active)
+            else:
+                blocked = buffer.blocked(scene, si, ds, ray, k, active, eye)
             return dr.select(blocked, 0.0, mi.Color3f(1.0)), mi.UInt32(dr.select(active, 1, 0))
         return self._transmittance(scene, lobes, ray, ds, active)
 

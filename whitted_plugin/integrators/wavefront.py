@@ -322,6 +322,8 @@ class Wavefront:
         if self._inputs is None or self._inputs[0] is not table or self._inputs[1] is not lobes:
             _build_sampling_tables(table.emitters)
             arrays = {"emitter": table.emitter, "stratum": table.stratum, "side": table.side} if table.count else {}
+            if table.buffer is not None:  # the light buffer's cells (light_buffer.py), swapped in place per trace
+                arrays["buffer"] = table.buffer
             vis = lobes.visibility
             surfaces = lobes.tables
             slim_lobes = _slim(lobes, visibility=vis if vis is None else _slim(vis, table=vis.table),

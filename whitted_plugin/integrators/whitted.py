@@ -17,6 +17,7 @@ from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
 from .glossy import notes as glossy_notes
+from .light_buffer import LightBuffer
 from .lights import Lighting, LightTable, build_light_table
 from .lobes import SceneLobes, scene_lobes, surface_key
 from .motion import Motion, TimeStrata
@@ -136,6 +137,8 @@ def define() -> type:
                 self._held.table = build_light_table(emitters, self.config.area_samples,
                                                      self.config.shading == "physical")
                 self._held.table.key = key
+                if self.config.light_buffer and self.config.shadows == "opaque":
+                    self._held.table.buffer = LightBuffer(self._held.table)
             return self._held.table
 
         def scene_lobes(self, scene: mi.Scene) -> SceneLobes:
@@ -182,6 +185,8 @@ def define() -> type:
             when given, is called after each depth of the tree.
             """
             table, lobes = self.light_table(scene), self.scene_lobes(scene)
+            if table.buffer is not None:
+                table.buffer.begin(scene)
             return self.tree.tracer(table, lobes, ray).trace(scene, table, lobes, ray, seed, ids, progress)
 
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True, progress=None):
