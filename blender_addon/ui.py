@@ -137,7 +137,6 @@ class WHITTED_RENDER_PT_performance(WhittedButtonsPanel, bpy.types.Panel):
         layout.prop(s, "backend")
         layout.prop(s, "memory_budget")
         layout.prop(s, "schedule")
-        layout.prop(s, "light_buffer")
         problem = backend.problem(s.backend)
         if problem:
             layout.label(text=problem, icon="ERROR")

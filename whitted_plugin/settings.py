@@ -327,14 +327,6 @@ SETTINGS: tuple[Setting, ...] = (
             choices=SCHEDULES, cli="--schedule", blender="Tree Schedule",
             choice_docs=("The loop where it can trace the scene, else the wavefront",
                          "One depth of every tree at a time", "Each lane walks its sample's tree depth first")),
-    Setting("light_buffer", "bool", False,
-            "Shadow cache: the last opaque occluder per light and direction cell, tried first.",
-            "A shadow ray first tests the one triangle or sphere that last blocked a ray through its cell of the "
-            "light's map; only rays it does not block go through the scene. Pays where frames repeat (adaptive "
-            "levels, viewport and animation frames with a still light) and occluders are large meshes; opaque "
-            "shadows only (`shadows = transmissive` and shapes hidden from shadow rays ignore it). The image is "
-            "the same bit for bit.",
-            cli="--light-buffer", blender="Light Buffer"),
     Setting("time_samples", "int", 8, "Motion blur: time strata of the shutter interval in a scene that moves.",
             "Each stratum is one state of the moving shapes (at its midpoint), traced with its share of "
             "every pixel's samples; 1 renders the mid-shutter state. A scene that does not move ignores it.",

@@ -24,7 +24,8 @@ SIZES = dict(mode="test", repeats=1, limit_repeats=1, throughput_res=64, through
              triangles=[1_000, 4_000], triangle_res=32, triangle_spp=1, depths=[1, 2], depth_res=32, depth_spp=1,
              latency_res=32, latency_spp=1, adaptive_res=32, memory=(64, 48, 1), fixed_sizes=[16, 32],
              fixed_ratio_points=[[32, 1]], fixed_own_res=32, fixed_small_res=16, fixed_live_counts=[1, 2],
-             gradient_res=32, gradient_memory=(32, 32, 1), schedule_points=[["classic", 16, 1]])
+             gradient_res=32, gradient_memory=(32, 32, 1), schedule_points=[["classic", 16, 1]],
+             light_buffer=[16, 1_000, 2, 1])
 WARM_RUNS = 1  # fresh processes on the filled kernel cache (the bench's default is 3)
 BENCH = f"""
 import dataclasses, functools, sys
@@ -72,6 +73,18 @@ def test_table_has_every_item_and_every_verdict(quick):
     for line, t in zip(lines, j["targets"], strict=True):
         # "<target>  <shown>: met" with the JSON's verdict, not "met" somewhere in "NOT met"
         assert line.startswith(t["target"]) and line.endswith(f"  {t['shown']}: {VERDICT[t['met']]}"), (line, t)
+
+
+def test_light_buffer_item_counts_agree_and_its_images_are_bit_identical(quick):
+    r, j, _ = quick
+    lb = j["light_buffer"]
+    assert "== light buffer" in r.stdout
+    for name in ("classic", "mesh"):
+        s = lb[name]["shadow"]
+        assert 0 <= s["cached"] <= s["blocked"] <= s["segments"] and s["segments"] > 0
+        assert s["cached_share"] == pytest.approx(s["cached"] / max(1, s["blocked"]))
+        assert lb[name]["frames"]["identical"] and positive(lb[name]["frames"]["on_ms"])
+    assert lb["classic"]["adaptive"]["identical"]
 
 
 def test_machine_variant_and_versions(quick):

@@ -1,13 +1,17 @@
-"""The light buffer (``light_buffer``): images and ray counts bit-identical with and without it, over
-repeated frames (the cells filled), adaptive levels and an occluder that moved away between frames."""
+"""The light buffer (:mod:`whitted_plugin.integrators.light_buffer`, ``WhittedIntegrator.light_buffer``):
+images and ray counts bit-identical with and without it, over repeated frames (the cells filled),
+adaptive levels and an occluder that moved away between frames."""
 
 from __future__ import annotations
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+import pytest
 
 from whitted_plugin.bench.common import classic_scene
+from whitted_plugin.bench.light_buffer import buffered
+from whitted_plugin.integrators.shape_ids import registry_id
 
 
 def frames(scene: mi.Scene, count: int = 2) -> list[tuple[np.ndarray, int]]:
@@ -26,10 +30,9 @@ def assert_same(off: mi.Scene, on: mi.Scene, count: int = 2) -> None:
 
 def occluder_scene(light_buffer: bool, y: float = 1.0) -> mi.Scene:
     """A floor under a mesh box (12 triangles) at height ``y`` and a diffuse sphere, one point light."""
-    return mi.load_dict({
+    return buffered(mi.load_dict({
         "type": "scene",
-        "integrator": {"type": "whitted", "shading": "classic", "aovs": "rays", "light_buffer": light_buffer,
-                       "max_depth": 3},
+        "integrator": {"type": "whitted", "shading": "classic", "aovs": "rays", "max_depth": 3},
         "sensor": {"type": "perspective", "fov": 50,
                    "to_world": mi.ScalarTransform4f().look_at(origin=[0, 4, -6], target=[0, 0, 0], up=[0, 1, 0]),
                    "film": {"type": "hdrfilm", "width": 24, "height": 24, "rfilter": {"type": "box"}}},
@@ -39,12 +42,13 @@ def occluder_scene(light_buffer: bool, y: float = 1.0) -> mi.Scene:
         "box": {"type": "cube", "to_world": mi.ScalarTransform4f().translate([0, y, 0]).scale(0.6),
                 "bsdf": {"type": "whitted_bsdf", "reflectivity": 0.3}},
         "ball": {"type": "sphere", "center": [1.6, 0.8, 0.5], "radius": 0.5, "bsdf": {"type": "whitted_bsdf"}},
-    })
+    }), light_buffer)
 
 
-def test_classic_scene_is_bit_identical_with_the_buffer_over_repeated_frames():
-    kw = {"shadows": "opaque", "aovs": "rays"}
-    assert_same(classic_scene((32, 32), **kw), classic_scene((32, 32), light_buffer=True, **kw))
+@pytest.mark.parametrize("schedule", ["loop", "wavefront"])
+def test_classic_scene_is_bit_identical_with_the_buffer_over_repeated_frames(schedule):
+    kw = {"shadows": "opaque", "aovs": "rays", "schedule": schedule}
+    assert_same(classic_scene((32, 32), **kw), buffered(classic_scene((32, 32), **kw)))
 
 
 def test_mesh_occluder_is_bit_identical_with_the_buffer_and_its_cells_hold_the_mesh():
@@ -54,13 +58,12 @@ def test_mesh_occluder_is_bit_identical_with_the_buffer_and_its_cells_hold_the_m
     cells = np.concatenate([np.array(getattr(buffer, name), dtype=np.uint64)
                             for name in ("cells", "cells_eye", "write", "write_eye")])
     box = next(s for s in on.shapes() if s.is_mesh())
-    from whitted_plugin.integrators.shape_ids import registry_id
     assert np.any((cells >> np.uint64(32)) == registry_id(box))  # the box's triangles were cached
 
 
 def test_adaptive_levels_are_bit_identical_with_the_buffer():
     kw = {"shadows": "opaque", "aa": "adaptive", "aa_max_level": 2}
-    assert_same(classic_scene((20, 20), **kw), classic_scene((20, 20), light_buffer=True, **kw), count=1)
+    assert_same(classic_scene((20, 20), **kw), buffered(classic_scene((20, 20), **kw)), count=1)
 
 
 def test_a_stale_entry_never_shadows_after_its_occluder_moved_away():

@@ -1,4 +1,4 @@
-"""The light buffer (``light_buffer``, :mod:`whitted_plugin.integrators.light_buffer`) measured where it can pay.
+"""The light buffer (:mod:`whitted_plugin.integrators.light_buffer`) measured where it could pay.
 
 Three figures per scene, the buffer on and off, in one process, alternated, medians:
 
@@ -31,6 +31,13 @@ from .fixed_cost import _recorded_rays
 from .meshes import mesh_scene, uv_sphere, write_ply
 
 LAMP = [0.55, 2.4, 3.0]
+
+
+def buffered(scene: mi.Scene, on: bool = True) -> mi.Scene:
+    """``scene`` with its integrator's light buffer on (``WhittedIntegrator.light_buffer``: no setting,
+    as it measured slower everywhere), set before its first render builds the light table."""
+    scene.integrator().light_buffer = on
+    return scene
 
 
 def _mesh(resolution: int, triangles: int, folder: Path, **integrator) -> mi.Scene:
@@ -149,12 +156,33 @@ def measure(res: int = 256, triangles: int = 200_000, count: int = 10, rounds: i
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         cases = {
-            "classic": lambda on: classic_scene((res, res), shadows="opaque", light_buffer=on),
-            "mesh": lambda on: _mesh(res, triangles, folder, light_buffer=on),
+            "classic": lambda on: buffered(classic_scene((res, res), shadows="opaque"), on),
+            "mesh": lambda on: buffered(_mesh(res, triangles, folder), on),
         }
         for name, make in cases.items():
             out[name] = {"shadow": shadow_segments(make(False), repeats), "frames": frames(make, count, rounds)}
         out["classic"]["adaptive"] = frames(
-            lambda on: classic_scene((res, res), shadows="opaque", aa="adaptive", light_buffer=on), 2, rounds)
+            lambda on: buffered(classic_scene((res, res), shadows="opaque", aa="adaptive"), on), 2, rounds)
     out["seconds"] = time.perf_counter() - t0
     return out
+
+
+def table_rows(result: dict) -> list[tuple[str, str]]:
+    """The item's lines of the bench's table, as (name, value) pairs."""
+    rows = []
+    for name in ("classic", "mesh"):
+        x = result[name]
+        s, f = x["shadow"], x["frames"]
+        rows.append((f"{name}: shadow segments alone, off / on",
+                     f"{s['off_ms']:.2f} / {s['on_ms']:.2f} ms ({s['on_vs_off']:.2f}x) for {s['segments']:,} "
+                     f"segments, {s['blocked']:,} blocked, {100 * s['cached_share']:.0f} % of those by the cached "
+                     "occluder"))
+        rows.append((f"{name}: {f['frames']} frames of one view, off / on",
+                     f"first {f['off_first_ms']:.1f} / {f['on_first_ms']:.1f} ms, then {f['off_ms']:.1f} / "
+                     f"{f['on_ms']:.1f} ms ({f['on_vs_off']:.2f}x), "
+                     f"{'bit-identical' if f['identical'] else 'DIFFERENT'}"))
+    a = result["classic"]["adaptive"]
+    rows.append(("classic, aa = adaptive (levels reuse the cells), off / on",
+                 f"{a['off_ms']:.1f} / {a['on_ms']:.1f} ms ({a['on_vs_off']:.2f}x), "
+                 f"{'bit-identical' if a['identical'] else 'DIFFERENT'}"))
+    return rows

@@ -281,6 +281,15 @@ def table(r: dict) -> str:
         for name, value in schedule_rows(r["schedule"]):
             row(name, value)
 
+    if r.get("light_buffer"):
+        from .light_buffer import table_rows as light_buffer_rows
+
+        lb = r["light_buffer"]
+        head(f"light buffer (last occluder per light and cell, opaque shadows), {lb['resolution']}^2 1 spp, "
+             f"medians of alternated runs")
+        for name, value in light_buffer_rows(lb):
+            row(name, value)
+
     head("targets")
     for tg in r["targets"]:
         row(tg["target"], f"{tg['shown']}: {_verdict(tg['met'])}")

@@ -18,6 +18,7 @@ from . import (
     gradients,
     instancers,
     lens_time,
+    light_buffer,
     limit,
     memory,
     scaling,
@@ -70,6 +71,8 @@ class Config:
     fixed_small_res: int = fixed_cost.SMALL  # the warm small frame, and with other scenes alive
     fixed_live_counts: list[int] = field(default_factory=lambda: list(fixed_cost.LIVE_COUNTS))
     schedule_points: list[tuple[str, int, int]] = field(default_factory=lambda: list(schedule.POINTS))  # the schedules
+    # the light buffer: resolution, the mesh's triangles, frames of one view, rounds of them
+    light_buffer: tuple[int, int, int, int] = (512, 200_000, 10, 3)
     gradient_res: int = 256  # derivatives: backward against forward and prb (square, 1 spp)
     gradient_memory: tuple[int, int, int] = gradients.FULL  # ... and the backward's peak memory (max_depth 8)
 
@@ -87,7 +90,8 @@ QUICK = Config("quick", repeats=2, limit_repeats=2, throughput_res=512, throughp
                depths=[2, 4, 8, 16], depth_res=256, depth_spp=1, adaptive_res=128, memory=(1920, 1080, 4),
                instancer_counts=[700, 7_000], fixed_sizes=[64, 128, 256], fixed_ratio_points=[(512, 1)],
                gradient_res=128, gradient_memory=(256, 256, 1),
-               schedule_points=[("classic", 64, 1), ("classic", 512, 1), ("cornell", 128, 1)])
+               schedule_points=[("classic", 64, 1), ("classic", 512, 1), ("cornell", 128, 1)],
+               light_buffer=(128, 20_000, 4, 1))
 FULL = replace(FULL, adaptive_more=[256, 1024])  # the other sizes (1024^2: a 16x16 reference, a minute)
 FULL = replace(FULL, blender_export=True)  # item 9: a Blender process of its own, the full mode only
 FULL = replace(FULL, farm_frames=24)  # item 8 starts two local clusters (about a minute): the full mode only
@@ -153,6 +157,8 @@ def run(config: Config, log=lambda msg: print(msg, file=sys.stderr, flush=True))
         r["glossy"] = _step(log, "glossy rays", glossy.measure, c.glossy_res, c.glossy_ref_spp, c.repeats,
                             [4, 16, 64], log)
     r["schedule"] = _step(log, "tree schedules", schedule.measure, c.schedule_points, c.repeats)
+    r["light_buffer"] = _step(log, "light buffer", light_buffer.measure, *c.light_buffer[:3], c.light_buffer[3],
+                              max(3, c.repeats))
     r["gradients"] = _step(log, "derivatives", gradients.measure, c.gradient_res, 1, c.repeats, c.gradient_memory)
     r["seconds"] = time.perf_counter() - t0
     r["targets"] = targets(r)

@@ -44,7 +44,7 @@ class LightTable:
     ``groups`` lists, per light, (emitter, first entry, side of its strata grid); ``emitters`` holds
     every emitter of the scene it was built for (so that their identities key a cache safely);
     ``key`` is that cache key, set by whoever caches the table; ``buffer``, the last occluders per
-    entry (:mod:`.light_buffer`), set by the integrator where its ``light_buffer`` setting is on.
+    entry (:mod:`.light_buffer`), set by the integrator where its ``light_buffer`` attribute is on.
     """
 
     emitter: mi.UInt32
@@ -54,7 +54,7 @@ class LightTable:
     groups: list
     emitters: list
     key: tuple = ()
-    buffer: object = None  # the shadow cache (:class:`.light_buffer.LightBuffer`), where light_buffer is on
+    buffer: object = None  # the shadow cache (:class:`.light_buffer.LightBuffer`), or None
 
     @property
     def eager(self) -> bool:

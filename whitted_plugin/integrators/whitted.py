@@ -102,6 +102,7 @@ def define() -> type:
         motion = held("motion")
         replay = held("replay")
         tree = held("tree")
+        light_buffer = held("light_buffer")
 
         def __init__(self, props: mi.Properties):
             super().__init__(props)
@@ -121,6 +122,10 @@ def define() -> type:
             self.stats = FrameStats()  # what the last render() cost
             self.motion: Motion | None = None  # what moves during the shutter (motion.attach)
             self.replay = Replay(self.wavefront)  # the derivatives (render_forward, render_backward)
+            # The shadow cache (:mod:`.light_buffer`), for opaque shadows: measured slower than the scene's
+            # ray_test in every scene tried, so no setting; the bench's light buffer item sets it before
+            # the first render (the light table takes it when it is built).
+            self.light_buffer = False
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
@@ -137,7 +142,7 @@ def define() -> type:
                 self._held.table = build_light_table(emitters, self.config.area_samples,
                                                      self.config.shading == "physical")
                 self._held.table.key = key
-                if self.config.light_buffer and self.config.shadows == "opaque":
+                if self.light_buffer and self.config.shadows == "opaque":
                     self._held.table.buffer = LightBuffer(self._held.table)
             return self._held.table
 
