@@ -27,7 +27,9 @@ buffer (a mesh) or its bounding box (a sphere) changed, so an entry whose occlud
 tested where the occluder now is, and fails. Only opaque shadows are cached (``shadows = opaque``, no
 shape hidden from shadow rays): a transmissive occluder never is. Only meshes and spheres outside
 instances are stored; the cells are cleared when the scene's shapes or their primitive counts
-change, and an entry whose primitive lies beyond its shape's count is ignored.
+change, and an entry whose primitive lies beyond its shape's count is ignored. A shadow ray the
+cached occluder settles counts as one ray (the ``rays`` AOV and ``stats.rays``), as the scene's test it
+replaces did, so the counts are the same with and without the buffer.
 
 **Double-buffered.** A trace reads the cells as the traces before it left them and writes into another
 pair of arrays (:meth:`LightBuffer.begin` swaps the pairs, copying nothing): a kernel may not read an
