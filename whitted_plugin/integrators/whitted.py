@@ -282,21 +282,11 @@ def define() -> type:
             return self._frame(scene, trace, sensor, seed, spp, None, True, strata), strata
 
         def _frame(self, scene, trace, sensor, seed: int, spp: int, progress, develop: bool, strata):
-            """:func:`.frame.render_frame` with this integrator's pattern, AOVs, budget and stats.
-
-            A scene that moves between time strata within the frame (``strata``) is traced with the
-            plain step: replays of the recorded step across those updates were measured wrong (a
-            moving ball at 0.93x of the plain step's image; tests/core/test_frozen_step.py). A cube
-            over 4 strata: the third stratum is wrong in about 3 runs of 8, exactly those where Dr.Jit
-            replays its second recording there instead of recording a third (each is a failed dry run
-            of the previous one); a sync after each stratum or auto_opaque off does not change it, and
-            with Dr.Jit's debug log on it does not happen."""
-            frozen, self.wavefront.freeze = self.wavefront.freeze, self.wavefront.freeze and strata is None
-            try:
-                return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp,
-                                    self.memory_budget(scene), progress, develop, self.stats, strata)
-            finally:
-                self.wavefront.freeze = frozen
+            """:func:`.frame.render_frame` with this integrator's pattern, AOVs, budget and stats (in
+            time ``strata`` when the scene moves: each stratum replays the recorded steps against its
+            own scene state, see :func:`.motion.owned`)."""
+            return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp, self.memory_budget(scene),
+                                progress, develop, self.stats, strata)
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             """One tree per lane, its random numbers keyed by the sampler (so a new sampler seed is a
