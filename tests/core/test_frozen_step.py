@@ -6,6 +6,7 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+import pytest
 
 from whitted_plugin.bench.common import classic_scene
 from whitted_plugin.integrators import lights
@@ -123,22 +124,51 @@ def test_the_frozen_step_keeps_each_glossy_depth_apart():
     assert np.array_equal(out[0], out[1])
 
 
-def test_a_mesh_moving_within_the_frame_renders_as_with_the_plain_step():
-    """Time strata move the scene between the frame's batches; replays of the recorded step across
-    those updates were measured wrong (a Blender moving ball at 0.93x), so moving frames trace plainly."""
+def moving_scene(schedule: str) -> mi.Scene:
+    """A cube (its vertices) and a glass sphere (its transform) moving during the shutter, 4 time strata.
+    A box filter: a splatting filter's atomic adds make the image vary in the last bits from run to run."""
     from whitted_plugin.integrators.motion import Motion, Track, attach
 
+    T = mi.ScalarTransform4f
     scene = mi.load_dict({
-        "type": "scene", "integrator": {"type": "whitted", "time_samples": 4},
-        "sensor": {"type": "perspective", "film": {"type": "hdrfilm", "width": 24, "height": 16},
-                   "to_world": mi.ScalarTransform4f().look_at([0, 0, 6], [0, 0, 0], [0, 1, 0])},
-        "cube": {"type": "cube", "to_world": mi.ScalarTransform4f().scale(0.7)},
-        "wall": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, 0, -2]).scale(5)},
+        "type": "scene", "integrator": {"type": "whitted", "time_samples": 4, "schedule": schedule, "aovs": AOVS},
+        "sensor": {"type": "perspective", "film": {"type": "hdrfilm", "width": 24, "height": 16,
+                                                    "rfilter": {"type": "box"}},
+                   "to_world": T().look_at([0, 0, 6], [0, 0, 0], [0, 1, 0])},
+        "cube": {"type": "cube", "to_world": T().translate([0, -1, 0]).scale(0.6)},
+        "ball": {"type": "sphere", "radius": 0.5,
+                 "bsdf": {"type": "whitted_bsdf", "reflectivity": 0.2, "transmittance": 0.7, "eta": 1.5}},
+        "wall": {"type": "rectangle", "to_world": T().translate([0, 0, -2]).scale(5)},
         "light": {"type": "point", "position": [1.0, 2.0, 5.0], "intensity": 40.0},
     })
     v0 = np.array(mi.traverse(scene)["cube.vertex_positions"]).reshape(-1, 3)
-    attach(scene, Motion([Track("cube.vertex_positions", [0, 1], [v0, v0 + np.array([2.0, 0.0, 0.0])])]))
-    frozen, plain = render_both(scene)
+    ball = [np.array(T().translate([x, 0.5, 0]).matrix) for x in (-1.0, 1.2)]
+    attach(scene, Motion([Track("cube.vertex_positions", [0, 1], [v0, v0 + np.array([2.0, 0.0, 0.0])]),
+                          Track("ball.to_world", [0, 1], ball)]))
+    return scene
+
+
+@pytest.mark.parametrize("schedule", ["wavefront", "loop"])
+def test_moving_frames_replay_the_recorded_step_bit_identical_to_the_plain_step(schedule):
+    """Time strata move the scene between the frame's batches (params.update() per stratum); each replays
+    the recorded kernels against its own state. The vertices come from NumPy arrays: mapped as they are,
+    a recording baked their address into the shapes' call data and its replays read the previous
+    stratum's vertices (motion.owned copies them into Dr.Jit's memory)."""
+    scene = moving_scene(schedule)
+    wavefront = scene.integrator().wavefront
+    dr.set_flag(dr.JitFlag.KernelHistory, True)  # (on from the start: the flags key the recordings)
+    try:
+        for _ in range(2):  # the first records; the second records again what its literals made opaque
+            mi.render(scene, seed=3)
+        dr.kernel_history()
+        frozen = np.array(mi.render(scene, seed=3))
+        modes = [e["recording_mode"] for e in dr.kernel_history() if e["type"] == dr.KernelType.JIT]
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    wavefront.freeze = False
+    plain = np.array(mi.render(scene, seed=3))
+    assert modes.count(dr.KernelRecordingMode.Replayed) >= 4 and dr.KernelRecordingMode.Recorded not in modes
+    assert plain[..., :3].max() > 0
     assert np.array_equal(frozen, plain)
 
 

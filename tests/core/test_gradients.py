@@ -219,9 +219,9 @@ def test_optimisation_steps_replay_recorded_kernels_with_exact_gradients():
     assert analytic == pytest.approx(fd, rel=2e-3), (analytic, fd)
 
 
-def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
-    # The glass moves sideways during the shutter (3 time strata): each stratum's trees are replayed in
-    # that stratum's scene state. The silhouette sweeps the frame but does not move with the parameters.
+def moving_glass() -> mi.Scene:
+    """The glass sphere moving sideways during the shutter (3 time strata); its silhouette sweeps the
+    frame but does not move with the parameters."""
     from whitted_plugin.integrators.motion import Motion, Track, attach
 
     def placed(x: float) -> np.ndarray:
@@ -231,6 +231,45 @@ def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
 
     sc = scene({"wall": WALL, "glass": GLASS, "light": LIGHT}, {"type": "whitted", "max_depth": 6, "time_samples": 3})
     attach(sc, Motion([Track("glass.to_world", [0, 1], [placed(-0.8), placed(-0.2)])]))
-    # Measured: 1.1e-5 and 6.3e-4.
+    return sc
+
+
+def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
+    # Each time stratum's trees are replayed in that stratum's scene state. Measured: 1.1e-5 and 6.3e-4.
+    sc = moving_glass()
     check(sc, "glass.bsdf.transmittance", DIRECTION, 1e-2, 2e-3)
     check(sc, "glass.bsdf.eta", mi.Float(1.0), 1e-3, 5e-3)
+
+
+def test_forward_mode_under_motion_blur_equals_reverse_mode_and_finite_differences():
+    # Forward mode computes each stratum's tangents in that stratum's scene state; the frame joins the
+    # strata by a gather (frame.FrameJob.trace). Along the glass's colour and index together: the
+    # dot-product test against reverse mode, and central differences on the same samples.
+    sc = moving_glass()
+    tangents = {"glass.bsdf.transmittance": DIRECTION, "glass.bsdf.eta": mi.Float(1.0)}
+    W = weights()
+    params = mi.traverse(sc)
+    x0 = {k: type(params[k])(params[k]) for k in tangents}
+    for k in tangents:
+        dr.enable_grad(params[k])
+    params.update()
+    sc.integrator().render_backward(sc, params, W, seed=SEED, spp=1)
+    reverse = sum(inner(dr.grad(params[k]), v) for k, v in tangents.items())
+    for k, v in tangents.items():
+        dr.set_grad(params[k], v)
+    forward = inner(sc.integrator().render_forward(sc, params, seed=SEED, spp=1), W)
+
+    def f(h: float) -> float:
+        for k, v in tangents.items():
+            params[k] = x0[k] + h * v
+        params.update()
+        with dr.suspend_grad():
+            image = mi.render(sc, seed=SEED, spp=1)
+        return float(np.sum(np.array(image, np.float64) * np.array(W, np.float64)))
+
+    h = 1e-3
+    fd = (f(h) - f(-h)) / (2 * h)
+    assert abs(fd) > 1e-3
+    assert forward == pytest.approx(reverse, rel=1e-5)  # measured: 3.2e-7
+    # Measured: 3.5e-4 (the index's share dominates the error, as in the reverse-mode test above).
+    assert forward == pytest.approx(fd, rel=5e-3), (forward, fd)

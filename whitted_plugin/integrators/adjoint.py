@@ -270,7 +270,7 @@ class TreeOp(dr.CustomOp):
         if self.state is not None:
             strata, k = self.state
             strata.enter(k)
-        self.replay.backward(*self.trace_args, self.grad_out(), freeze=self.state is None)
+        self.replay.backward(*self.trace_args, self.grad_out())
 
     def name(self):
         return "WhittedTree"

@@ -81,7 +81,7 @@ class FrameJob:
         which = strata_of(time, strata.count)
         ray_time = dr.fma(time, self.sensor.shutter_open_time(), self.sensor.shutter_open())
         dr.eval(which, ray_time, pos, ids, lens)  # once, not once per stratum
-        L, result = None, None
+        batches, lanes = [], []
         for k in range(strata.count):
             sel = dr.compress(which == dr.opaque(mi.UInt32, k))  # opaque: one kernel for every stratum
             if dr.width(sel) == 0:
@@ -93,12 +93,18 @@ class FrameJob:
                                       dr.gather(mi.Float, ray_time, sel))
             # Evaluated before the scene moves on: a lazy ray query would meet the next state.
             dr.eval(L_k, [v for _, v in _fields(r_k)])
-            if L is None:
-                L = dr.zeros(mi.Color3f, n)
-                result = dataclasses.replace(r_k, **{f: dr.zeros(type(v), n) for f, v in _fields(r_k)})
-            dr.scatter(L, L_k, sel)  # the scatters of every stratum run together, at the end
-            for f, v in _fields(r_k):
-                dr.scatter(getattr(result, f), v, sel)
+            batches.append((L_k, r_k))
+            lanes.append(sel)
+        # Each sample's values gathered from its stratum's batch (the batches side by side), rather than
+        # scattered into the frame's arrays stratum by stratum: in forward mode the tangents would then be
+        # scatter targets inside the AD traversal, which Dr.Jit 1.5 left dirty for a later kernel of that
+        # traversal (the film's splat) to read: "jit_assemble(): dirty variable ... encountered", an abort.
+        where = dr.empty(mi.UInt32, n)
+        dr.scatter(where, dr.arange(mi.UInt32, n), dr.concat(lanes))  # a sample's place among the batches
+        first = batches[0][1]
+        L = _joined([L_k for L_k, _ in batches], where)
+        result = dataclasses.replace(first, **{f: _joined([getattr(r, f) for _, r in batches], where)
+                                               for f, _ in _fields(first)})
         return L, result
 
     def _trace_at(self, pos, ids, lens, progress, time):
@@ -132,6 +138,13 @@ class FrameJob:
         self.report((i + 1) / count)
         if self.stop_requested and i + 1 < count:
             raise RenderCancelled(i + 1, count)
+
+
+def _joined(parts: list, where: mi.UInt32):
+    """The arrays ``parts`` (one type, flat or nested) side by side, gathered at ``where``."""
+    if dr.depth_v(parts[0]) > 1:
+        return type(parts[0])(*(_joined([p[i] for p in parts], where) for i in range(len(parts[0]))))
+    return dr.gather(type(parts[0]), dr.concat(parts) if len(parts) > 1 else parts[0], where)
 
 
 def _fields(result) -> list:

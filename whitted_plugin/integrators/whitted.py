@@ -207,11 +207,6 @@ def define() -> type:
 
         def render_forward(self, scene, params=None, sensor=0, seed=0, spp=0):
             """The image's tangent from the tangents set on ``params`` (Mitsuba's ``render_forward``)."""
-            if self.motion is not None:
-                # Measured: Dr.Jit 1.5 aborts ("jit_assemble(): dirty variable ... encountered") when the
-                # tangents of one time stratum are computed before the scene moves to the next.
-                raise ValueError("whitted: forward-mode derivatives (render_forward) of a scene that moves during "
-                                 "the shutter are not supported; reverse mode (render_backward, dr.backward) is")
             leaves = []
 
             def attach(L, trace_args):
@@ -248,9 +243,8 @@ def define() -> type:
             by ``attach(L, trace_args)``; and the time strata of a moving scene (None if it
             stands still), which the op's replay re-enters.
 
-            In a moving scene each batch is one time stratum's samples, replayed in that stratum's scene
-            state and with traced steps (recorded ones were measured wrong across those updates, see
-            :meth:`render`)."""
+            In a moving scene each batch is one time stratum's samples, replayed (recorded steps
+            included) in that stratum's scene state."""
             if isinstance(sensor, int):
                 sensor = scene.sensors()[sensor]
             seed = seed_value(seed)

@@ -179,16 +179,18 @@ class Builder:
             props["emitter"] = mi.load_dict(self.value(s.emitter))
         mesh = mi.Mesh(s.name, len(s.positions), len(s.faces), props=props,
                        has_vertex_normals=s.normals is not None, has_vertex_texcoords=s.texcoords is not None)
+        from ..integrators.motion import owned  # (in Dr.Jit's memory, not the NumPy arrays': see there)
+
         params = mi.traverse(mesh)
-        params["vertex_positions"] = mi.Float(s.positions.ravel())
-        params["faces"] = mi.UInt32(s.faces.ravel())
+        params["vertex_positions"] = owned(mi.Float(s.positions.ravel()))
+        params["faces"] = owned(mi.UInt32(s.faces.ravel()))
         if s.normals is not None:
-            params["vertex_normals"] = mi.Float(s.normals.ravel())
+            params["vertex_normals"] = owned(mi.Float(s.normals.ravel()))
         if s.texcoords is not None:
-            params["vertex_texcoords"] = mi.Float(s.texcoords.ravel())
+            params["vertex_texcoords"] = owned(mi.Float(s.texcoords.ravel()))
         params.update()
         if s.colors is not None:
-            mesh.add_attribute("vertex_color", 3, mi.Float(s.colors.ravel()))
+            mesh.add_attribute("vertex_color", 3, owned(mi.Float(s.colors.ravel())))
         return mesh
 
     # --- materials and textures -------------------------------------------------------------------
