@@ -234,42 +234,26 @@ def moving_glass() -> mi.Scene:
     return sc
 
 
-def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
-    # Each time stratum's trees are replayed in that stratum's scene state. Measured: 1.1e-5 and 6.3e-4.
+def test_moving_glass_sphere_colour_and_eta_match_finite_differences_in_reverse_and_forward_mode():
+    # Each time stratum's trees are replayed (reverse) or their tangents computed (forward) in that
+    # stratum's scene state; the frame joins the strata by a gather (frame.FrameJob.trace). Reverse mode
+    # per parameter against central differences, and forward mode along both together against the sum
+    # of the differences and, as a dot-product test, against reverse mode.
     sc = moving_glass()
-    check(sc, "glass.bsdf.transmittance", DIRECTION, 1e-2, 2e-3)
-    check(sc, "glass.bsdf.eta", mi.Float(1.0), 1e-3, 5e-3)
-
-
-def test_forward_mode_under_motion_blur_equals_reverse_mode_and_finite_differences():
-    # Forward mode computes each stratum's tangents in that stratum's scene state; the frame joins the
-    # strata by a gather (frame.FrameJob.trace). Along the glass's colour and index together: the
-    # dot-product test against reverse mode, and central differences on the same samples.
-    sc = moving_glass()
-    tangents = {"glass.bsdf.transmittance": DIRECTION, "glass.bsdf.eta": mi.Float(1.0)}
     W = weights()
+    cases = {"glass.bsdf.transmittance": (DIRECTION, 1e-2, 2e-3), "glass.bsdf.eta": (mi.Float(1.0), 1e-3, 5e-3)}
+    fd = {k: central_difference(sc, k, v, W, h) for k, (v, h, _) in cases.items()}
     params = mi.traverse(sc)
-    x0 = {k: type(params[k])(params[k]) for k in tangents}
-    for k in tangents:
+    for k in cases:
         dr.enable_grad(params[k])
     params.update()
     sc.integrator().render_backward(sc, params, W, seed=SEED, spp=1)
-    reverse = sum(inner(dr.grad(params[k]), v) for k, v in tangents.items())
-    for k, v in tangents.items():
+    reverse = {k: inner(dr.grad(params[k]), v) for k, (v, _, _) in cases.items()}
+    for k, (v, _, _) in cases.items():
         dr.set_grad(params[k], v)
     forward = inner(sc.integrator().render_forward(sc, params, seed=SEED, spp=1), W)
-
-    def f(h: float) -> float:
-        for k, v in tangents.items():
-            params[k] = x0[k] + h * v
-        params.update()
-        with dr.suspend_grad():
-            image = mi.render(sc, seed=SEED, spp=1)
-        return float(np.sum(np.array(image, np.float64) * np.array(W, np.float64)))
-
-    h = 1e-3
-    fd = (f(h) - f(-h)) / (2 * h)
-    assert abs(fd) > 1e-3
-    assert forward == pytest.approx(reverse, rel=1e-5)  # measured: 3.2e-7
-    # Measured: 3.5e-4 (the index's share dominates the error, as in the reverse-mode test above).
-    assert forward == pytest.approx(fd, rel=5e-3), (forward, fd)
+    for k, (_, _, rtol) in cases.items():  # measured: 1.1e-5 and 6.3e-4
+        assert abs(fd[k]) > 1e-3
+        assert reverse[k] == pytest.approx(fd[k], rel=rtol), (k, reverse[k], fd[k])
+    assert forward == pytest.approx(sum(reverse.values()), rel=1e-5)  # measured: 1.9e-7
+    assert forward == pytest.approx(sum(fd.values()), rel=2e-3)  # measured: 3.9e-4
