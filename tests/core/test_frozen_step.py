@@ -172,6 +172,28 @@ def test_moving_frames_replay_the_recorded_step_bit_identical_to_the_plain_step(
     assert np.array_equal(frozen, plain)
 
 
+def test_a_recording_replays_mesh_vertices_set_through_owned_as_the_traced_call_computes_them():
+    """motion.owned: vertices updated between replays of a recorded ray query (dr.freeze) give the hit
+    points the same query traced anew gives. (Set as NumPy-mapped arrays instead, Dr.Jit 1.5 bakes the
+    recording's address into the shapes' call data: docs/architecture.md has the reproducer.)"""
+    from whitted_plugin.integrators.motion import owned
+
+    scene = mi.load_dict({"type": "scene", "cube": {"type": "cube"}})
+    params = mi.traverse(scene)
+    v0 = np.array(params["cube.vertex_positions"]).reshape(-1, 3)
+    ray = mi.Ray3f(mi.Point3f(dr.linspace(mi.Float, -3, 3, 64), 0.1, 6), mi.Vector3f(0, 0, -1))
+
+    def hit_x(scene, ray):
+        return scene.ray_intersect(ray).p.x
+
+    frozen = dr.freeze(hit_x)
+    for k in range(4):
+        params["cube.vertex_positions"] = owned(mi.Float((v0 + np.array([0.5 * k, 0, 0])).astype(np.float32).ravel()))
+        params.update()
+        assert np.array_equal(np.array(frozen(scene, ray)), np.array(hit_x(scene, ray)))
+    assert frozen.n_recordings <= 2
+
+
 def test_a_textured_area_light_is_recorded_and_replays_as_the_plain_step():
     """Mitsuba's bitmap builds its texel distribution on its first sample_position: built inside the
     recording from texels it did not take as inputs, the recording failed and every depth was traced
