@@ -269,9 +269,9 @@ def test_optimisation_steps_replay_recorded_kernels_with_exact_gradients():
     assert analytic == pytest.approx(fd, rel=2e-3), (analytic, fd)
 
 
-def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
-    # The glass moves sideways during the shutter (3 time strata): each stratum's trees are replayed in
-    # that stratum's scene state. The silhouette sweeps the frame but does not move with the parameters.
+def moving_glass() -> mi.Scene:
+    """The glass sphere moving sideways during the shutter (3 time strata); its silhouette sweeps the
+    frame but does not move with the parameters."""
     from whitted_plugin.integrators.motion import Motion, Track, attach
 
     def placed(x: float) -> np.ndarray:
@@ -281,6 +281,29 @@ def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
 
     sc = scene({"wall": WALL, "glass": GLASS, "light": LIGHT}, {"type": "whitted", "max_depth": 6, "time_samples": 3})
     attach(sc, Motion([Track("glass.to_world", [0, 1], [placed(-0.8), placed(-0.2)])]))
-    # Measured: 1.1e-5 and 6.3e-4.
-    check(sc, "glass.bsdf.transmittance", DIRECTION, 1e-2, 2e-3)
-    check(sc, "glass.bsdf.eta", mi.Float(1.0), 1e-3, 5e-3)
+    return sc
+
+
+def test_moving_glass_sphere_colour_and_eta_match_finite_differences_in_reverse_and_forward_mode():
+    # Each time stratum's trees are replayed (reverse) or their tangents computed (forward) in that
+    # stratum's scene state; the frame joins the strata by a gather (frame.FrameJob.trace). Reverse mode
+    # per parameter against central differences, and forward mode along both together against the sum
+    # of the differences and, as a dot-product test, against reverse mode.
+    sc = moving_glass()
+    W = weights()
+    cases = {"glass.bsdf.transmittance": (DIRECTION, 1e-2, 2e-3), "glass.bsdf.eta": (mi.Float(1.0), 1e-3, 5e-3)}
+    fd = {k: central_difference(sc, k, v, W, h) for k, (v, h, _) in cases.items()}
+    params = mi.traverse(sc)
+    for k in cases:
+        dr.enable_grad(params[k])
+    params.update()
+    sc.integrator().render_backward(sc, params, W, seed=SEED, spp=1)
+    reverse = {k: inner(dr.grad(params[k]), v) for k, (v, _, _) in cases.items()}
+    for k, (v, _, _) in cases.items():
+        dr.set_grad(params[k], v)
+    forward = inner(sc.integrator().render_forward(sc, params, seed=SEED, spp=1), W)
+    for k, (_, _, rtol) in cases.items():  # measured: 1.1e-5 and 6.3e-4
+        assert abs(fd[k]) > 1e-3
+        assert reverse[k] == pytest.approx(fd[k], rel=rtol), (k, reverse[k], fd[k])
+    assert forward == pytest.approx(sum(reverse.values()), rel=1e-5)  # measured: 1.9e-7
+    assert forward == pytest.approx(sum(fd.values()), rel=2e-3)  # measured: 3.9e-4
