@@ -153,7 +153,7 @@ def test_moving_frames_replay_the_recorded_step_bit_identical_to_the_plain_step(
     """Time strata move the scene between the frame's batches (params.update() per stratum); each replays
     the recorded kernels against its own state. The vertices come from NumPy arrays: mapped as they are,
     a recording baked their address into the shapes' call data and its replays read the previous
-    stratum's vertices (motion.owned copies them into Dr.Jit's memory)."""
+    stratum's vertices (foreign_memory.owned copies them into Dr.Jit's memory)."""
     scene = moving_scene(schedule)
     wavefront = scene.integrator().wavefront
     dr.set_flag(dr.JitFlag.KernelHistory, True)  # (on from the start: the flags key the recordings)
@@ -173,10 +173,10 @@ def test_moving_frames_replay_the_recorded_step_bit_identical_to_the_plain_step(
 
 
 def test_a_recording_replays_mesh_vertices_set_through_owned_as_the_traced_call_computes_them():
-    """motion.owned: vertices updated between replays of a recorded ray query (dr.freeze) give the hit
+    """foreign_memory.owned: vertices updated between replays of a recorded ray query (dr.freeze) give the hit
     points the same query traced anew gives. (Set as NumPy-mapped arrays instead, Dr.Jit 1.5 bakes the
     recording's address into the shapes' call data: docs/architecture.md has the reproducer.)"""
-    from whitted_plugin.integrators.motion import owned
+    from whitted_plugin.integrators.foreign_memory import owned
 
     scene = mi.load_dict({"type": "scene", "cube": {"type": "cube"}})
     params = mi.traverse(scene)
@@ -192,6 +192,39 @@ def test_a_recording_replays_mesh_vertices_set_through_owned_as_the_traced_call_
         params.update()
         assert np.array_equal(np.array(frozen(scene, ray)), np.array(hit_x(scene, ray)))
     assert frozen.n_recordings <= 2
+
+
+@pytest.mark.parametrize("schedule", ["loop", "wavefront"])
+def test_mesh_vertices_set_from_numpy_before_each_frame_render_as_a_freshly_loaded_scene(schedule):
+    """A user's ``params[...] = mi.Float(numpy_array)`` maps the NumPy memory, whose address a recording
+    bakes in: replays showed another frame's vertices (0.03 off in 2 of 6 frames, silently). The
+    recordings are keyed by such buffers' addresses (foreign_memory.foreign_key). Reference: the same
+    vertices given to a scene loaded anew, from a Python list (memory Dr.Jit allocates)."""
+
+    def cube_scene() -> mi.Scene:
+        return mi.load_dict({
+            "type": "scene", "integrator": {"type": "whitted", "schedule": schedule},
+            "sensor": {"type": "perspective",
+                       "to_world": mi.ScalarTransform4f().look_at([0, 1, -5], [0, 0, 0], [0, 1, 0]),
+                       "film": {"type": "hdrfilm", "width": 24, "height": 24, "rfilter": {"type": "box"}}},
+            "cube": {"type": "cube", "to_world": mi.ScalarTransform4f().scale(0.7)},
+            "floor": {"type": "rectangle",
+                      "to_world": mi.ScalarTransform4f().translate([0, -0.7, 0]).rotate([1, 0, 0], -90).scale(4)},
+            "light": {"type": "point", "position": [1, 3, -2], "intensity": 20.0}})
+
+    scene = cube_scene()
+    params = mi.traverse(scene)
+    v0 = np.array(params["cube.vertex_positions"]).reshape(-1, 3)
+    for k in range(6):
+        v = (v0 + np.array([0.3 * (k % 3), 0, 0])).astype(np.float32).ravel()
+        params["cube.vertex_positions"] = mi.Float(v)
+        params.update()
+        image = np.array(mi.render(scene, spp=1, seed=0))
+        fresh = cube_scene()
+        fresh_params = mi.traverse(fresh)
+        fresh_params["cube.vertex_positions"] = mi.Float(v.tolist())
+        fresh_params.update()
+        assert np.array_equal(image, np.array(mi.render(fresh, spp=1, seed=0))), k
 
 
 def test_a_textured_area_light_is_recorded_and_replays_as_the_plain_step():

@@ -23,6 +23,8 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .foreign_memory import owned
+
 
 @dataclass
 class Track:
@@ -118,27 +120,10 @@ class TimeStrata:
 
 def _as_param(current, value: np.ndarray):
     """``value`` as the type of the scene parameter it replaces (an array in memory Dr.Jit owns:
-    :func:`owned`)."""
+    :func:`.foreign_memory.owned`)."""
     if "Transform" in type(current).__name__:
         return type(current)(value.reshape(4, 4).tolist())
     return owned(type(current)(np.ascontiguousarray(value, dtype=np.float32).ravel()))
-
-
-def owned(array):
-    """A copy of the flat JIT ``array`` in memory that Dr.Jit allocated.
-
-    On the LLVM backend an array made from a NumPy array maps the NumPy memory (no copy). A
-    recording (``dr.freeze``) that reads such an array inside a virtual call (a mesh's vertices, read
-    by ``compute_surface_interaction`` through the shapes' call) does not take it as an input: the
-    call's data holds its address, which Dr.Jit 1.5 records as a literal when the address is not one
-    of its own allocations. Replays then read that address whatever the mesh holds now, and once the
-    NumPy array is freed, whatever the allocator put there (the previous time stratum's vertices).
-    A copy into Dr.Jit's memory is recorded as an input and replays read the current vertices.
-    """
-    out = dr.empty(type(array), dr.width(array))
-    dr.scatter(out, array, dr.arange(mi.UInt32, dr.width(array)))
-    dr.eval(out)
-    return out
 
 
 def strata_of(time: mi.Float, count: int) -> mi.UInt32:

@@ -232,6 +232,7 @@ class Wavefront:
         self._unfrozen: set = set()  # the keys of the scene lobes whose step could not be recorded
         self._inputs = None  # (table, lobes, and the two as the recording takes them): see _frozen_inputs
         self._literals = None  # the Python BSDFs' literals and their string: see frozen_state
+        self.foreign = ""  # the scene's mesh buffers outside Dr.Jit's memory (foreign_memory.foreign_key)
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:
@@ -337,9 +338,10 @@ class Wavefront:
         Python numbers among the arguments into values it may make opaque and replay one recording
         with, while the Python branches they chose stay baked in), the Python values a Python BSDF
         bakes into its kernels (its ``literals()``; ``params.update()`` changes them without changing
-        any array's layout, so a change records anew), the glossy rays' table of spawning BSDFs and
-        the number of the scene's slim inputs (:meth:`_frozen_inputs`). The Python values go in one
-        string: Dr.Jit walks every value of the state on every call, a Python number costing
+        any array's layout, so a change records anew), the glossy rays' table of spawning BSDFs,
+        the number of the scene's slim inputs (:meth:`_frozen_inputs`) and the addresses of mesh buffers
+        a recording cannot take as inputs (:attr:`foreign`, set per trace: :mod:`.foreign_memory`). The
+        Python values go in one string: Dr.Jit walks every value of the state on every call, a Python number costing
         microseconds (the classic scene's constants were 90 of them)."""
         glossy = self.lighting.glossy
         literals = [b.literals() if hasattr(b, "literals") else None for b in lobes.bsdfs]
@@ -347,7 +349,8 @@ class Wavefront:
         if held is None or len(held[0]) != len(literals) or any(
                 a is not b for a, b in zip(held[0], literals, strict=True)):
             held = self._literals = (literals, repr(literals))
-        return [f"level {level}, last {last}, inputs {getattr(lobes, 'serial', None)}, literals {held[1]}",
+        return [f"level {level}, last {last}, inputs {getattr(lobes, 'serial', None)}, literals {held[1]}, "
+                f"foreign {self.foreign}",
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,

@@ -14,6 +14,7 @@ from ..untraversed import Holder, held
 from . import visibility
 from .adjoint import Replay, TraceArgs, TreeOp, attached
 from .film import aov_channel_names, aov_values
+from .foreign_memory import foreign_key
 from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
 from .glossy import notes as glossy_notes
@@ -190,6 +191,7 @@ def define() -> type:
             when given, is called after each depth of the tree.
             """
             table, lobes = self.light_table(scene), self.scene_lobes(scene)
+            self.wavefront.foreign = foreign_key(lobes.shapes)
             if table.buffer is not None:
                 table.buffer.begin(scene)
             return self.tree.tracer(table, lobes, ray).trace(scene, table, lobes, ray, seed, ids, progress)
@@ -288,7 +290,7 @@ def define() -> type:
         def _frame(self, scene, trace, sensor, seed: int, spp: int, progress, develop: bool, strata):
             """:func:`.frame.render_frame` with this integrator's pattern, AOVs, budget and stats (in
             time ``strata`` when the scene moves: each stratum replays the recorded steps against its
-            own scene state, see :func:`.motion.owned`)."""
+            own scene state, see :func:`.foreign_memory.owned`)."""
             return render_frame(trace, self.pattern, self.config.aovs, sensor, seed, spp, self.memory_budget(scene),
                                 progress, develop, self.stats, strata)
 

@@ -179,7 +179,7 @@ class Builder:
             props["emitter"] = mi.load_dict(self.value(s.emitter))
         mesh = mi.Mesh(s.name, len(s.positions), len(s.faces), props=props,
                        has_vertex_normals=s.normals is not None, has_vertex_texcoords=s.texcoords is not None)
-        from ..integrators.motion import owned  # (in Dr.Jit's memory, not the NumPy arrays': see there)
+        from ..integrators.foreign_memory import owned  # (in Dr.Jit's memory, not the NumPy arrays': see there)
 
         params = mi.traverse(mesh)
         params["vertex_positions"] = owned(mi.Float(s.positions.ravel()))
