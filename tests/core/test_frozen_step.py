@@ -198,7 +198,7 @@ def test_a_recording_replays_mesh_vertices_set_through_owned_as_the_traced_call_
 def test_mesh_vertices_set_from_numpy_before_each_frame_render_as_a_freshly_loaded_scene(schedule):
     """A user's ``params[...] = mi.Float(numpy_array)`` maps the NumPy memory, whose address a recording
     bakes in: replays showed another frame's vertices (0.03 off in 2 of 6 frames, silently). The
-    recordings are keyed by such buffers' addresses (foreign_memory.foreign_key). Reference: the same
+    recordings are keyed by such buffers' addresses (foreign_memory.ForeignKey). Reference: the same
     vertices given to a scene loaded anew, from a Python list (memory Dr.Jit allocates)."""
 
     def cube_scene() -> mi.Scene:

@@ -33,7 +33,6 @@ import weakref
 import drjit as dr
 import mitsuba as mi
 
-from .foreign_memory import foreign_key
 from .lights import INLINE_LIGHTS, LightTable
 from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type, freeze
 
@@ -92,7 +91,7 @@ class Replay:
         """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
         child links (recorded and replayed, :meth:`_frozen_fn`, where the forward's step may be)."""
         wf = self.wavefront
-        wf.foreign = foreign_key(scene.shapes())  # (the scene may have changed since the last trace)
+        wf.foreign = wf.foreign_key.of(scene.shapes())  # (the scene may have changed since the last trace)
         vis = lobes.visibility
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
         n = dr.width(ray)

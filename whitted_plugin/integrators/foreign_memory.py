@@ -13,7 +13,7 @@ Two defences:
 
 * :func:`owned` copies an array into Dr.Jit's memory (what this package's own updates use: the
   time strata, the USD reader's meshes);
-* :func:`foreign_key` names the addresses of the scene's mesh buffers that :func:`owned` did not
+* :class:`ForeignKey` names the addresses of the scene's mesh buffers that :func:`owned` did not
   make, and the recorded steps are keyed by it (:meth:`.wavefront.Wavefront.frozen_state`): a buffer
   at a new address records anew, so a replay only ever reads the address it was recorded with, which
   then holds the mesh's current buffer. Buffers computed by Dr.Jit (an optimiser's update) are keyed
@@ -23,6 +23,7 @@ Two defences:
 
 from __future__ import annotations
 
+import hashlib
 from collections import OrderedDict
 
 import drjit as dr
@@ -59,15 +60,34 @@ def _buffers(mesh: mi.Mesh):
             mesh.vertex_texcoords_buffer())
 
 
-def foreign_key(shapes) -> str:
-    """The addresses of the mesh buffers among ``shapes`` that :func:`owned` did not make, as a string
-    ("" where there is none)."""
-    addresses = []
-    for shape in shapes:
-        if not shape.is_mesh():
-            continue
-        for buffer in _buffers(shape):
-            where = address(buffer)
-            if where and (buffer.index, where) not in _OWNED:
-                addresses.append(where)
-    return " ".join(map(hex, addresses))
+class ForeignKey:
+    """:meth:`of` a scene's shapes: a digest of the addresses of their mesh buffers that :func:`owned`
+    did not make ("" where there is none), for the recordings' key.
+
+    An address is looked up once per buffer: the buffers seen at the last call are held, so that
+    their JIT variable indices (which Dr.Jit reuses after a release) still name the same arrays
+    (a memory view costs microseconds, a thousand meshes' buffers milliseconds)."""
+
+    def __init__(self):
+        self._seen: dict[int, tuple[int, object]] = {}  # JIT index -> (address, 0 if owned; the array)
+
+    def of(self, shapes) -> str:
+        seen, foreign = {}, []
+        for shape in shapes:
+            if not shape.is_mesh():
+                continue
+            for buffer in _buffers(shape):
+                index = buffer.index
+                if index in seen:
+                    where = seen[index][0]
+                elif index in self._seen:
+                    where = self._seen[index][0]
+                else:
+                    where = address(buffer)
+                    if (index, where) in _OWNED:
+                        where = 0
+                seen[index] = (where, buffer)
+                if where:
+                    foreign.append(where)
+        self._seen = seen
+        return hashlib.blake2b(np.array(foreign, np.uint64).tobytes(), digest_size=8).hexdigest() if foreign else ""

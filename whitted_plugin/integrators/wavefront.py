@@ -27,6 +27,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from .foreign_memory import ForeignKey
 from .lights import Lighting, LightTable
 from .lobes import DELTA, SceneLobes
 from .shape_ids import lookup, registry_id
@@ -232,7 +233,8 @@ class Wavefront:
         self._unfrozen: set = set()  # the keys of the scene lobes whose step could not be recorded
         self._inputs = None  # (table, lobes, and the two as the recording takes them): see _frozen_inputs
         self._literals = None  # the Python BSDFs' literals and their string: see frozen_state
-        self.foreign = ""  # the scene's mesh buffers outside Dr.Jit's memory (foreign_memory.foreign_key)
+        self.foreign = ""  # the scene's mesh buffers outside Dr.Jit's memory (set per trace from foreign_key)
+        self.foreign_key = ForeignKey()
 
     def trace(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, ray: mi.Ray3f, seed: int,
               ids: mi.UInt32 | None = None, progress=None) -> TraceResult:

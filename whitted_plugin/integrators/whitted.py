@@ -14,7 +14,6 @@ from ..untraversed import Holder, held
 from . import visibility
 from .adjoint import Replay, TraceArgs, TreeOp, attached
 from .film import aov_channel_names, aov_values
-from .foreign_memory import foreign_key
 from .frame import render_frame, widen
 from .glossy import Glossy, resolve_depth, spawns_glossy
 from .glossy import notes as glossy_notes
@@ -191,7 +190,7 @@ def define() -> type:
             when given, is called after each depth of the tree.
             """
             table, lobes = self.light_table(scene), self.scene_lobes(scene)
-            self.wavefront.foreign = foreign_key(lobes.shapes)
+            self.wavefront.foreign = self.wavefront.foreign_key.of(lobes.shapes)
             if table.buffer is not None:
                 table.buffer.begin(scene)
             return self.tree.tracer(table, lobes, ray).trace(scene, table, lobes, ray, seed, ids, progress)
