@@ -13,27 +13,20 @@ Two defences:
 
 * :func:`owned` copies an array into Dr.Jit's memory (what this package's own updates use: the
   time strata, the USD reader's meshes);
-* :class:`ForeignKey` names the addresses of the scene's mesh buffers that :func:`owned` did not
-  make, and the recorded steps are keyed by it (:meth:`.wavefront.Wavefront.frozen_state`): a buffer
-  at a new address records anew, so a replay only ever reads the address it was recorded with, which
-  then holds the mesh's current buffer. Buffers computed by Dr.Jit (an optimiser's update) are keyed
-  too (they cannot be told apart from mapped ones): each new one records its steps anew, as a traced
-  step would cost, and the image stays right.
+* :class:`ForeignKey` names the addresses of the scene's mesh buffers in mapped memory, and the
+  recorded steps are keyed by it (:meth:`.wavefront.Wavefront.frozen_state`): a mapped buffer at a
+  new address records anew, so a replay only ever reads the address it was recorded with, which then
+  holds the mesh's current buffer. Buffers in Dr.Jit's memory (loaded by Mitsuba, computed by an
+  optimiser's update, made by :func:`owned`) key nothing and replay as before.
 """
 
 from __future__ import annotations
 
 import hashlib
-from collections import OrderedDict
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
-
-# (JIT variable index, address) of the arrays owned() made, the most recent ones; a variable index
-# and an address are both reused after a release, so an entry counts only while both match.
-_OWNED: OrderedDict[tuple[int, int], None] = OrderedDict()
-_OWNED_KEPT = 1 << 16
 
 
 def address(array) -> int:
@@ -49,9 +42,6 @@ def owned(array):
     out = dr.empty(type(array), dr.width(array))
     dr.scatter(out, array, dr.arange(mi.UInt32, dr.width(array)))
     dr.eval(out)
-    _OWNED[(out.index, address(out))] = None
-    while len(_OWNED) > _OWNED_KEPT:
-        _OWNED.popitem(last=False)
     return out
 
 
@@ -60,34 +50,43 @@ def _buffers(mesh: mi.Mesh):
             mesh.vertex_texcoords_buffer())
 
 
-class ForeignKey:
-    """:meth:`of` a scene's shapes: a digest of the addresses of their mesh buffers that :func:`owned`
-    did not make ("" where there is none), for the recordings' key.
+def _mapped(indices: set[int]) -> set[int]:
+    """Which of these JIT variables hold mapped memory (Dr.Jit's variable list says so; it has no
+    query of its own for one variable)."""
+    mapped = set()
+    for line in dr.whos(as_string=True).splitlines():
+        fields = line.split(None, 1)
+        if len(fields) == 2 and fields[0].isdigit() and int(fields[0]) in indices and "mapped mem" in fields[1]:
+            mapped.add(int(fields[0]))
+    return mapped
 
-    An address is looked up once per buffer: the buffers seen at the last call are held, so that
-    their JIT variable indices (which Dr.Jit reuses after a release) still name the same arrays
-    (a memory view costs microseconds, a thousand meshes' buffers milliseconds)."""
+
+class ForeignKey:
+    """:meth:`of` a scene's shapes: a digest of the addresses of their mesh buffers in mapped memory
+    ("" where there is none), for the recordings' key.
+
+    Each buffer is looked at once: the buffers seen at the last call are held, so that their JIT
+    variable indices (which Dr.Jit reuses after a release) still name the same arrays, and only new
+    ones are looked up in Dr.Jit's variable list."""
 
     def __init__(self):
-        self._seen: dict[int, tuple[int, object]] = {}  # JIT index -> (address, 0 if owned; the array)
+        self._seen: dict[int, tuple[int, object]] = {}  # JIT index -> (address if mapped else 0, the array)
 
     def of(self, shapes) -> str:
-        seen, foreign = {}, []
+        buffers = {}
         for shape in shapes:
-            if not shape.is_mesh():
-                continue
-            for buffer in _buffers(shape):
-                index = buffer.index
-                if index in seen:
-                    where = seen[index][0]
-                elif index in self._seen:
-                    where = self._seen[index][0]
-                else:
-                    where = address(buffer)
-                    if (index, where) in _OWNED:
-                        where = 0
-                seen[index] = (where, buffer)
-                if where:
-                    foreign.append(where)
+            if shape.is_mesh():
+                for buffer in _buffers(shape):
+                    if buffer.index:
+                        buffers[buffer.index] = buffer
+        new = {index for index in buffers if index not in self._seen}
+        mapped = _mapped(new) if new else set()
+        seen = {}
+        for index, buffer in buffers.items():
+            if index in self._seen:
+                seen[index] = self._seen[index]
+            else:
+                seen[index] = (address(buffer) if index in mapped else 0, buffer)
         self._seen = seen
+        foreign = sorted(where for where, _ in seen.values() if where)
         return hashlib.blake2b(np.array(foreign, np.uint64).tobytes(), digest_size=8).hexdigest() if foreign else ""
