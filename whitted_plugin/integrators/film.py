@@ -11,6 +11,8 @@ included; it is summed as integers beside the block and written into its channel
 
 from __future__ import annotations
 
+import re
+
 import drjit as dr
 import mitsuba as mi
 
@@ -68,9 +70,24 @@ class Film:
         self.block = self.mi_film.create_block()
         w, h = self.size
         self.counts = dr.zeros(mi.UInt32, w * h)
+        # The developed image, written beside the block where rows are stored directly (see put_rows).
+        self.image = dr.zeros(mi.Float, w * h * (self.block.channel_count() - 1)) if self._develops_here() else None
 
     def channel_names(self) -> list[str]:
         return channel_names(self.mi_film, self.aovs)
+
+    def _develops_here(self) -> bool:
+        """Whether the frame develops its own image as :meth:`put_rows` stores the rows: a JIT variant,
+        rows stored straight into the block (a box filter, no border), and Mitsuba's ``hdrfilm`` in RGB(A),
+        whose ``develop`` is then a channel shuffle and a division by the weight. Done in the kernel that
+        stores the rows, that avoids ``develop``'s gathers: on this AVX-512 machine a gather followed by
+        Dr.Jit's non-temporal output stores runs about 6x slower than with plain stores, and that one
+        kernel took 7-18 ms of a 512x512 frame."""
+        if not dr.is_jit_v(mi.Float) or not self.box or self.block.border_size() != 0:
+            return False
+        if self.mi_film.class_name() != "HDRFilm":
+            return False
+        return re.search(r"pixel_format = rgba?,", str(self.mi_film)) is not None
 
     def depth_from_eye(self, result, rays: mi.Ray3f) -> None:
         """Turn the first hit's distance along the ray into the distance from the camera's position."""
@@ -99,6 +116,14 @@ class Film:
             channels = tensor.shape[2]
             for k, value in enumerate(values):
                 dr.scatter(tensor.array, value, pixel * channels + k)
+            if self.image is not None:
+                # What hdrfilm's develop computes from the block (the channels but the weight, each divided
+                # by the weight unless it is 0), here, where the values are at hand.
+                w_k = 4 if self.alpha else 3
+                weight = values[w_k]
+                weight = dr.select(weight == 0.0, 1.0, weight)
+                for k, value in enumerate(values[:w_k] + values[w_k + 1:]):
+                    dr.scatter(self.image, value / weight, pixel * (channels - 1) + k)
             return
         w_o = dr.opaque(mi.UInt32, w)
         pos = mi.Point2f(mi.Float(pixel % w_o), mi.Float(pixel // w_o)) + mi.Point2f(self.offset)
@@ -106,6 +131,7 @@ class Film:
 
     def splat(self, pos: mi.Point2f, values: list) -> None:
         """Splat samples at continuous film positions with the film's reconstruction filter."""
+        self.image = None  # (Mitsuba's develop, then)
         self.block.put(pos, values)
 
     def add_rays(self, rays: mi.UInt32, pixel: mi.UInt32, active: mi.Bool) -> None:
@@ -115,17 +141,21 @@ class Film:
         self.counts = mi.UInt32(rays)
 
     def evaluate(self) -> None:
-        dr.eval(self.block.tensor(), self.counts)
+        dr.eval(self.block.tensor(), self.counts, self.image)
 
     def total_rays(self) -> int:
         return int(dr.sum(mi.UInt64(self.counts)).numpy().item())
 
     def develop(self, develop: bool = True) -> mi.TensorXf:
         """The image (or, with ``develop=False``, the raw block) of everything written."""
-        self.mi_film.put_block(self.block)
+        self.mi_film.put_block(self.block)  # (the film's own storage, for its bitmap() and write())
         if not develop:
             return self.block.tensor()
-        image = self.mi_film.develop()
+        if self.image is not None:
+            w, h = self.size
+            image = mi.TensorXf(self.image, (h, w, self.block.channel_count() - 1))
+        else:
+            image = self.mi_film.develop()
         if "rays" in self.aovs:
             names = self.channel_names()
             image = _with_channel(image, mi.Float(self.counts), names.index("rays.count") - len(names))

@@ -1,0 +1,38 @@
+"""The frame's own development of a box-filtered image (``Film.put_rows`` writes the developed image
+beside the block) against Mitsuba's ``hdrfilm.develop()`` of the same block, bit for bit."""
+
+from __future__ import annotations
+
+import mitsuba as mi
+import numpy as np
+import pytest
+
+import whitted_plugin  # noqa: F401  (registers the plugins)
+from whitted_plugin.integrators.film import Film
+
+T = mi.ScalarTransform4f
+
+
+def _scene(pixel_format: str, aovs: str, aa: str) -> mi.Scene:
+    return mi.load_dict({
+        "type": "scene",
+        "integrator": {"type": "whitted", "max_depth": 4, "aovs": aovs, "aa": aa},
+        "sensor": {"type": "perspective", "to_world": T().look_at(origin=[0, 1, -4], target=[0, 0.5, 0], up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": 20, "height": 12, "pixel_format": pixel_format,
+                            "rfilter": {"type": "box"}}},
+        "ball": {"type": "sphere", "center": [0.3, 0.6, 0.5], "radius": 0.6,
+                 "bsdf": {"type": "whitted_bsdf", "reflectivity": 0.3, "transmittance": 0.6, "fresnel": True}},
+        "floor": {"type": "rectangle", "to_world": T().rotate([1, 0, 0], -90).scale(3),
+                  "bsdf": {"type": "whitted_bsdf", "diffuse_reflectance": 0.7}},
+        "light": {"type": "point", "position": [1, 4, -2], "intensity": 20},
+    })
+
+
+@pytest.mark.parametrize("pixel_format, aovs, direct", [("rgba", "depth,normal,uv", True), ("luminance", "", False)])
+def test_developed_image_equals_hdrfilm_develop(pixel_format, aovs, direct):
+    scene = _scene(pixel_format, aovs, "sampler")
+    assert Film(scene.sensors()[0], aovs.split(",") if aovs else ())._develops_here() == direct
+    image = np.array(mi.render(scene, spp=2, seed=1))
+    reference = np.array(scene.sensors()[0].film().develop())  # Mitsuba's develop of the block the frame stored
+    assert image.shape == reference.shape
+    assert image.tobytes() == reference.tobytes()
