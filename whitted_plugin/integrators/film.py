@@ -137,6 +137,10 @@ class Film:
     def add_rays(self, rays: mi.UInt32, pixel: mi.UInt32, active: mi.Bool) -> None:
         dr.scatter_add(self.counts, rays, pixel, active)
 
+    def put_rays(self, rays: mi.UInt32, pixel: mi.UInt32) -> None:
+        """Store the ray counts of pixels ``pixel`` (each pixel at most once per frame)."""
+        dr.scatter(self.counts, rays, pixel)
+
     def set_rays(self, rays: mi.UInt32) -> None:
         self.counts = mi.UInt32(rays)
 

@@ -99,9 +99,13 @@ class BandedPattern(Pattern):
                 # One value per pixel (its samples are consecutive lanes): no atomics, a fixed sum order.
                 film.put_rows(band.y0, band.y1, [dr.block_sum(v, spp_px) / spp_px
                                                  for v in film.sample_values(L, result)])
+                # So are the ray counts: stored, not added atomically (at 512^2 the atomic add took ~5 ms).
+                pixel = samples.pixel if spp_px == 1 else dr.gather(
+                    mi.UInt32, samples.pixel, dr.arange(mi.UInt32, dr.width(samples.pixel) // spp_px) * spp_px)
+                film.put_rays(result.rays if spp_px == 1 else dr.block_sum(result.rays, spp_px), pixel)
             else:
                 film.splat(samples.pos, film.sample_values(L, result))
-            film.add_rays(result.rays, samples.pixel, samples.inside)
+                film.add_rays(result.rays, samples.pixel, samples.inside)
             film.evaluate()
             del samples, result, L, sampler
             job.end_pass(i, len(bands), lanes)
