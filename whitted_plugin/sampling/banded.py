@@ -30,6 +30,20 @@ class Samples:
     index: mi.UInt32  # sample id in the whole image: pixel * samples_per_pixel + k
 
 
+def _divmod(a: mi.Int32, b: int) -> tuple[mi.Int32, mi.Int32]:
+    """``a // b`` and ``a % b`` for ``0 <= a < 2^31`` and a divisor ``b >= 1`` held opaque (one kernel for
+    every ``b``). x86 has no vector integer division: LLVM divides lane by lane, and the camera samples'
+    kernel spent most of its time there. A double-precision quotient is within one of the exact one (its
+    relative error is below 2^-52), and one correction each way makes it exact."""
+    b_o = dr.opaque(mi.Int32, b)
+    q = mi.Int32(mi.Float64(a) * dr.opaque(mi.Float64, 1.0 / b))
+    r = a - q * b_o
+    low = r < 0
+    q, r = dr.select(low, q - 1, q), dr.select(low, r + b_o, r)
+    high = r >= b_o
+    return dr.select(high, q + 1, q), dr.select(high, r - b_o, r)
+
+
 class BandedPattern(Pattern):
     """A fixed number of samples per pixel, rendered in bands of rows (see the module docstring)."""
 
@@ -58,12 +72,13 @@ class BandedPattern(Pattern):
         rows = band.y1 - band.y0
         lane = dr.arange(mi.UInt32, (w_s + 2 * b_s) * rows * spp)
         # Sizes and offsets as opaque values: a new resolution or band must not compile new kernels.
-        w, h, b, width = (dr.opaque(mi.Int32, v) for v in (w_s, h_s, b_s, w_s + 2 * b_s))
+        w, h, b = (dr.opaque(mi.Int32, v) for v in (w_s, h_s, b_s))
         spp_o = dr.opaque(mi.UInt32, spp)
-        local = lane // spp_o
-        k = lane - local * spp_o
-        y = mi.Int32(local) // width + dr.opaque(mi.Int32, band.y0) - b
-        x = mi.Int32(local) % width - b
+        local, k = _divmod(mi.Int32(lane), spp)
+        row, x = _divmod(local, w_s + 2 * b_s)
+        y = row + dr.opaque(mi.Int32, band.y0) - b
+        x = x - b
+        k = mi.UInt32(k)
         inside = (x >= 0) & (y >= 0) & (x < w) & (y < h)
         pixel = mi.UInt32(dr.clip(y, 0, h - 1) * w + dr.clip(x, 0, w - 1))
         index = pixel * spp_o + k
