@@ -287,6 +287,9 @@ def test_fixed_cost_fits_its_points_and_counts_the_rays_it_replays(quick):
     assert all(p["rays"] == p["resolution"] ** 2 for p in f["fit"]["path"]["points"])
     o = f["own_rays"]
     assert o["resolution"] == SIZES["fixed_own_res"] and o["depths"] >= 2
+    for u in f["lane_utilisation"]:  # a share of the packets' work; a tree has its root and more
+        assert 0 < u["loop_16"] <= u["loop_8"] <= 1 and 0 < u["step_16"] <= u["step_8"] <= 1
+        assert u["nodes_per_tree"] > 1
     # the replay casts the frame's camera and deeper rays, and a shadow segment from lit hits only
     assert o["resolution"] ** 2 < o["rays_alone"] <= 2 * o["rays_frame"]
     # (a timed ratio, not bounded by 1 at this test's tiny size: the replay's per-depth launches can

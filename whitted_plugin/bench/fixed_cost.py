@@ -13,7 +13,10 @@ On the classic scene at 1 spp (the scene's sampler, box filter), warm, medians o
   the scene's point light through ``ray_test`` (timed with and without those shadow segments: their
   share of the frame bounds what a light buffer, a cached occluder per light and pixel, could save);
 * ``rays_vs_intersect``: rays per second of the frame against ``ray_intersect`` on as many camera
-  rays in the same run (best runs), at 512^2 1 spp and 1024^2 4 spp (the bench's item 1 rays).
+  rays in the same run (best runs), at 512^2 1 spp and 1024^2 4 spp (the bench's item 1 rays);
+* ``lane_utilisation``: at the same points, how much of the tree walk's packets is useful work: a
+  lane walks one sample's tree (one loop iteration per node below the root, whose step runs before
+  the loop), and a packet of 16 (AVX-512) or 8 lanes iterates while any of its lanes has work.
 """
 
 from __future__ import annotations
@@ -180,6 +183,43 @@ def own_rays(res: int = 512, repeats: int = 5) -> dict:
             "shadow_share_of_frame": max(0.0, timing.median - unshadowed.median) / frame.median}
 
 
+def lane_utilisation(res: int, spp: int, widths=(16, 8)) -> dict:
+    """The tree walk's packet utilisation on the classic scene (see the module docstring): nodes per tree
+    counted from the wavefront's queues (the same trees, each entry carrying its sample's slot), lanes
+    in the walk's order (the samples' order)."""
+    from ..integrators import wavefront
+
+    scene = classic_scene((res, res))
+    slots = []
+    next_level = wavefront._next_level
+
+    def on_level(parts, Queue):
+        queue, links = next_level(parts, Queue)
+        if queue is not None:
+            slots.append(queue.slot.numpy())
+        return queue, links
+
+    tree = scene.integrator().tree
+    schedule, tree.schedule = tree.schedule, "wavefront"
+    wavefront._next_level = on_level
+    try:
+        render(scene, spp, seed=0)
+    finally:
+        wavefront._next_level = next_level
+        tree.schedule = schedule
+    n = res * res * spp  # (slots are sample indices, which a pass gives its lanes in order)
+    below = np.zeros(n, np.int64)  # nodes below each tree's root: the walk's loop iterations
+    for s in slots:
+        below += np.bincount(s, minlength=n)[:n]
+    out = {"resolution": res, "spp": spp, "nodes_per_tree": 1.0 + float(below.mean())}
+    for width in widths:
+        busiest = below[: n - n % width].reshape(-1, width).max(axis=1)
+        out[f"loop_{width}"] = float(below[: n - n % width].sum() / max(1, width * busiest.sum()))
+        # with the root's step, which every lane does once before the loop
+        out[f"step_{width}"] = float((n + below.sum()) / (n + width * busiest.sum()))
+    return out
+
+
 def rays_vs_intersect(points=RATIO_POINTS, repeats: int = 5, limit_repeats: int = 5) -> list[dict]:
     """Rays/s of whitted against ray_intersect on as many camera rays, in the same run (best runs)."""
     rows = []
@@ -204,6 +244,7 @@ def measure(sizes=FIT_SIZES, repeats: int = 5, ratio_points=RATIO_POINTS, own_re
     out = {"scene": "classic", "spp": 1, "fit": fit(list(sizes), repeats),
            "warm_small": warm_small(2 * repeats, small_res),
            "live_scenes": live_scenes(list(live_counts), repeats, small_res), "own_rays": own_rays(own_res, repeats),
-           "rays_vs_intersect": rays_vs_intersect([tuple(p) for p in ratio_points], repeats, repeats)}
+           "rays_vs_intersect": rays_vs_intersect([tuple(p) for p in ratio_points], repeats, repeats),
+           "lane_utilisation": [lane_utilisation(res, spp) for res, spp in ratio_points]}
     out["seconds"] = time.perf_counter() - t0
     return out

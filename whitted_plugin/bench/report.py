@@ -196,6 +196,10 @@ def table(r: dict) -> str:
         for x in f["rays_vs_intersect"]:
             row(f"rays/s at {x['resolution']}^2 {x['spp']} spp (best run)",
                 f"{_m(x['rays_per_s'])} against ray_intersect {_m(x['ray_intersect_rays_per_s'])}: {x['ratio']:.2f}")
+        for x in f.get("lane_utilisation", []):
+            row(f"  tree walk's packets busy at {x['resolution']}^2 {x['spp']} spp",
+                f"{100 * x['step_16']:.0f} % of 16 lanes ({100 * x['loop_16']:.0f} % in the loop; 8 lanes: "
+                f"{100 * x['step_8']:.0f} %), {x['nodes_per_tree']:.2f} nodes per tree")
 
     a = r["adaptive"]
     head(f"5. adaptive against grid 4x4, classic scene {a['resolution'][0]}^2 (reference: grid 16x16)")
