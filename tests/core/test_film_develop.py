@@ -29,20 +29,24 @@ def _scene(pixel_format: str, aovs: str, aa: str, rfilter: str = "box") -> mi.Sc
     })
 
 
-@pytest.mark.parametrize("pixel_format, aovs, direct", [("rgba", "depth,normal,uv", True), ("luminance", "", False)])
-def test_developed_image_equals_hdrfilm_develop(pixel_format, aovs, direct):
-    scene = _scene(pixel_format, aovs, "sampler")
-    assert Film(scene.sensors()[0], aovs.split(",") if aovs else ())._develops_here() == direct
+AOVS = "depth,normal,uv,rays"  # (one AOV set for every test here: one set of kernels to compile)
+
+
+@pytest.mark.parametrize("pixel_format, direct", [("rgba", True), ("luminance", False)])
+def test_developed_image_equals_hdrfilm_develop(pixel_format, direct):
+    scene = _scene(pixel_format, AOVS, "sampler")
+    assert Film(scene.sensors()[0], AOVS.split(","))._develops_here() == direct
     image = np.array(mi.render(scene, spp=2, seed=1))
     reference = np.array(scene.sensors()[0].film().develop())  # Mitsuba's develop of the block the frame stored
     assert image.shape == reference.shape
-    assert image.tobytes() == reference.tobytes()
+    # (the last channel, rays: the image holds the pixel's integer count, Mitsuba's develop the block's value)
+    assert image[..., :-1].tobytes() == reference[..., :-1].tobytes()
 
 
 def test_ray_counts_stored_per_pixel_equal_the_atomic_sums():
     # A box filter stores each pixel's count (its samples are consecutive lanes); a tent filter adds
     # each sample's count atomically. The samples, hence the rays, are the same.
-    stored, added = (np.array(mi.render(_scene("rgb", "rays", "sampler", f), spp=3, seed=2))[..., 3]
+    stored, added = (np.array(mi.render(_scene("rgba", AOVS, "sampler", f), spp=3, seed=2))[..., -1]
                      for f in ("box", "tent"))
     assert stored.sum() > 3 * stored.size
     assert np.array_equal(stored, added)
