@@ -23,7 +23,7 @@ def _per_lane(dtype, value, si):
     """``value`` (one element) gathered for every lane of ``si``: its adjoint is then a scatter-add
     reduced inside the kernel that differentiates the lanes, not a broadcast's separate sum (Dr.Jit
     reduces a broadcast's adjoint with kernels of their own, several launches per channel)."""
-    return dr.gather(dtype, value, dr.zeros(mi.UInt32, dr.width(si.p)))
+    return dr.gather(dtype, value, dr.zeros(mi.UInt32, dr.width(si.p)), mode=dr.ReduceMode.Local)
 
 
 def _tracked(value) -> bool:

@@ -129,8 +129,10 @@ class Replay:
         """One depth of the reverse sweep: re-run depth ``depth`` from its stored ``queue`` with its floats
         as AD leaves, differentiate ``δL · contrib + Σ δqueue_{k+1} · children`` (``below``: the depth
         below's adjoint and the child links, None at the deepest depth) and return ``δqueue`` of this
-        depth. The scene parameters accumulate their share. A function of its arguments alone, so
-        that it can be recorded and replayed (:meth:`_frozen_fn`)."""
+        depth (nothing at depth 0: the eye rays are not differentiated, and leaving their gradients out
+        leaves out of the kernel the derivatives of the whole depth with respect to the rays). The scene
+        parameters accumulate their share. A function of its arguments alone, so that it can be recorded
+        and replayed (:meth:`_frozen_fn`)."""
         with dr.resume_grad():
             q = _leaf_queue(type(queue), queue)
             contrib, _, parts, _, _ = self.wavefront.step(scene, table, lobes, q, seed, depth, level, last, eye,
@@ -144,7 +146,7 @@ class Replay:
                         objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
             if dr.grad_enabled(objective):
                 dr.backward(objective, flags=KEEP_EDGES)
-            return tuple(dr.grad(getattr(q, f)) for f in FIELDS)
+            return () if level == 0 else tuple(dr.grad(getattr(q, f)) for f in FIELDS)
 
     def can_freeze(self, table: LightTable, ray: mi.Ray3f) -> bool:
         """Whether the reverse sweep may replay its recorded step: where the forward's may, and with at
@@ -205,9 +207,11 @@ class Replay:
                 self._unfrozen.add(lobes.key)
                 step, inputs = self._adjoint, (table, lobes)
                 adjoint = step(scene, *inputs, *args)
+            if depth == 0:
+                break
             adjoint = dict(zip(FIELDS, adjoint, strict=True))
             dr.eval(adjoint)
-            below = None if depth == 0 else (adjoint, levels[depth - 1][2])
+            below = (adjoint, levels[depth - 1][2])
             levels[depth] = None  # this depth's queue is no longer needed
 
     def forward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed) -> mi.Color3f:
