@@ -7,12 +7,12 @@ function of its parent's ray and of the scene. So the tree is a chain of per-dep
 code), and the derivative is the chain rule over that chain:
 
 - reverse mode walks it deepest first. Depth ``k`` is re-run from its stored queue with derivatives
-  tracked on the queue's floats (origin, direction, throughput, the glossy pdf and parent position)
-  and the scene parameters, and ``δL · contrib_k + Σ δqueue_{k+1} · children_k`` is differentiated
-  once: the scene parameters accumulate their share, and the queue's own gradients are the
-  adjoint ``δqueue_k`` that depth ``k - 1`` needs. Only one depth's AD graph exists at a time; what
-  is held for the whole tree is the primal queues (plain arrays, about the size of the primal's
-  own per-depth records), never a graph over the tree.
+  tracked on the queue's floats (origin, direction, throughput; with glossy rays also the glossy
+  pdf and parent position) and the scene parameters, and ``δL · contrib_k + Σ δqueue_{k+1} ·
+  children_k`` is differentiated once: the scene parameters accumulate their share, and the
+  queue's own gradients are the adjoint ``δqueue_k`` that depth ``k - 1`` needs. Only one depth's
+  AD graph exists at a time; what is held for the whole tree is the primal queues (plain arrays,
+  about the size of the primal's own per-depth records), never a graph over the tree.
 - forward mode walks it top down, carrying the queue's tangents from depth to depth.
 
 Directions are differentiated too: a change of ``eta`` moves the refracted ray, hence its hit
@@ -27,6 +27,7 @@ film, the sampling patterns and anything after the render are plain Dr.Jit AD on
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import weakref
 
@@ -38,8 +39,11 @@ from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_t
 
 log = logging.getLogger("whitted_plugin")
 
-# The queue's differentiable fields (the slot only keys random numbers).
+# The queue's differentiable fields (the slot only keys random numbers). The glossy pdf and the parent position
+# feed only the MIS weights of glossy rays (:mod:`.glossy`): without glossy rays the ray's own fields are all
+# that is differentiated (the other two's adjoints are zero, and carried as arrays they cost every depth's step).
 FIELDS = ("o", "d", "beta", "pdf", "ref")
+RAY_FIELDS = FIELDS[:3]
 # Each depth's traversal must leave the graph's edges in place: some lead from the parameters to values
 # the scene keeps between depths (a bitmap's texture is an AD function of its ``data``), and the next
 # depth's derivatives pass through them again. (The depth's own graph goes when its arrays do.)
@@ -51,11 +55,27 @@ def _dot(a, b) -> mi.Float:
     return a.x * b.x + a.y * b.y + a.z * b.z if dr.size_v(a) == 3 else a * b
 
 
-def _leaf_queue(Queue, queue):
-    """A copy of ``queue`` whose float fields are fresh AD leaves (its ray kinds, if any, kept)."""
+@contextlib.contextmanager
+def _local_reductions():
+    """Scatter-reductions traced meanwhile pre-sum per SIMD packet, then add atomically (``ReduceMode.Local``),
+    instead of Dr.Jit's default for small targets on the LLVM backend (``Expand``: the target replicated per
+    thread, then reduced). The scene parameters' adjoints are such targets (one element per channel, which
+    every lane adds to), and each expanded channel costs a memset, two copies and a block reduction of its
+    own per depth: on the classic scene about 100 launches a depth, next to one or two kernels."""
+    threshold = dr.expand_threshold()
+    dr.set_expand_threshold(0)
+    try:
+        yield
+    finally:
+        dr.set_expand_threshold(threshold)
+
+
+def _leaf_queue(Queue, queue, fields: tuple):
+    """A copy of ``queue`` whose float fields are detached, ``fields`` of them fresh AD leaves (its ray kinds, if
+    any, kept)."""
     q = Queue(dr.detach(queue.o), dr.detach(queue.d), dr.detach(queue.beta), queue.slot, dr.detach(queue.pdf),
               dr.detach(queue.ref), queue.kind)
-    for f in FIELDS:
+    for f in fields:
         dr.enable_grad(getattr(q, f))
     return q
 
@@ -65,6 +85,7 @@ class Replay:
 
     def __init__(self, wavefront: Wavefront):
         self.wavefront = wavefront
+        self.fields = FIELDS if wavefront.lighting.glossy is not None else RAY_FIELDS  # the differentiated ones
         self.peak_lanes = 0  # the most rays held by the last replay's queues (all depths together)
         self.freeze = True  # replay recorded steps where the wavefront allows (False: trace every depth)
         self._frozen: dict = {}  # the frozen sweep steps, by name (_frozen_fn)
@@ -119,7 +140,7 @@ class Replay:
                 nxt = dr.empty(mi.UInt32, dr.width(child))
                 for pos, live in links:
                     dr.scatter(nxt, root, pos, live)
-                dr.eval(nxt)
+                dr.eval(nxt, [pos for pos, _ in links])  # (the links in the scatters' kernel, not in one of their own)
                 queue, root = child, nxt
         self.peak_lanes = sum(dr.width(q.o) for q, _, _ in levels)
         return Queue, levels
@@ -134,19 +155,19 @@ class Replay:
         parameters accumulate their share. A function of its arguments alone, so that it can be recorded
         and replayed (:meth:`_frozen_fn`)."""
         with dr.resume_grad():
-            q = _leaf_queue(type(queue), queue)
+            q = _leaf_queue(type(queue), queue, self.fields)
             contrib, _, parts, _, _ = self.wavefront.step(scene, table, lobes, q, seed, depth, level, last, eye,
                                                           index_table, evaluate=False)
             objective = _dot(contrib, dr.gather(mi.Color3f, dL, root))
             if below is not None:
                 adjoint, links = below
                 for (_, child), (pos, live) in zip(parts, links, strict=True):
-                    for f in FIELDS:
+                    for f in self.fields:
                         value = getattr(child, f)
                         objective += _dot(value, dr.gather(type(value), adjoint[f], pos, live))
             if dr.grad_enabled(objective):
                 dr.backward(objective, flags=KEEP_EDGES)
-            return () if level == 0 else tuple(dr.grad(getattr(q, f)) for f in FIELDS)
+            return () if level == 0 else tuple(dr.grad(getattr(q, f)) for f in self.fields)
 
     def can_freeze(self, table: LightTable, ray: mi.Ray3f) -> bool:
         """Whether the reverse sweep may replay its recorded step: where the forward's may, and with at
@@ -190,29 +211,31 @@ class Replay:
         step, inputs = self._adjoint, (table, lobes)
         if freeze and self.can_freeze(table, ray) and lobes.key not in self._unfrozen:
             step, inputs = self._frozen_fn("adjoint"), wf._frozen_inputs(table, lobes)
-        below = None  # (δqueue, child links) of the depth below
-        for depth in reversed(range(len(levels))):
-            queue, root, _ = levels[depth]
-            deepest = depth + 1 == len(levels)  # its children are all dead (or it is the last depth)
-            eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
-            args = (queue, root, dL, below, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), deepest, eye,
-                    index_table)
-            try:
-                adjoint = step(scene, *inputs, *args)
-            except RuntimeError as e:
-                if step == self._adjoint or "record" not in str(e):
-                    raise
-                log.info("whitted: the adjoint step cannot be recorded for this scene (%s); tracing it at every "
-                         "depth instead", str(e).splitlines()[0][:160])
-                self._unfrozen.add(lobes.key)
-                step, inputs = self._adjoint, (table, lobes)
-                adjoint = step(scene, *inputs, *args)
-            if depth == 0:
-                break
-            adjoint = dict(zip(FIELDS, adjoint, strict=True))
-            dr.eval(adjoint)
-            below = (adjoint, levels[depth - 1][2])
-            levels[depth] = None  # this depth's queue is no longer needed
+        with _local_reductions():  # (the parameters' adjoints are traced by each depth's step)
+            below = None  # (δqueue, child links) of the depth below
+            for depth in reversed(range(len(levels))):
+                queue, root, _ = levels[depth]
+                deepest = depth + 1 == len(levels)  # its children are all dead (or it is the last depth)
+                eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
+                args = (queue, root, dL, below, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), deepest, eye,
+                        index_table)
+                try:
+                    adjoint = step(scene, *inputs, *args)
+                except RuntimeError as e:
+                    if step == self._adjoint or "record" not in str(e):
+                        raise
+                    log.info("whitted: the adjoint step cannot be recorded for this scene (%s); tracing it at every "
+                             "depth instead", str(e).splitlines()[0][:160])
+                    self._unfrozen.add(lobes.key)
+                    step, inputs = self._adjoint, (table, lobes)
+                    adjoint = step(scene, *inputs, *args)
+                if depth == 0:  # (no queue gradients; the parameters' share evaluated now, as at the other depths)
+                    dr.eval()
+                    break
+                adjoint = dict(zip(self.fields, adjoint, strict=True))
+                dr.eval(adjoint)
+                below = (adjoint, levels[depth - 1][2])
+                levels[depth] = None  # this depth's queue is no longer needed
 
     def forward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed) -> mi.Color3f:
         """The tangent of each tree's radiance, from the tangents set on the scene parameters."""
@@ -227,18 +250,18 @@ class Replay:
             # through the BSDFs' own arrays (their parameters), which it captures from outside.
             with (dr.resume_grad(), dr.scoped_set_flag(dr.JitFlag.SymbolicCalls, False),
                   dr.scoped_set_flag(dr.JitFlag.SymbolicLoops, False)):
-                q = _leaf_queue(Queue, queue)
+                q = _leaf_queue(Queue, queue, self.fields)
                 if tangent is not None:
-                    for f in FIELDS:
+                    for f in self.fields:
                         dr.set_grad(getattr(q, f), tangent[f])
                 contrib, parts = self._step(scene, table, lobes, ray, q, depth, seed, deepest)
-                outputs = [contrib] + [getattr(child, f) for _, child in parts for f in FIELDS]
+                outputs = [contrib] + [getattr(child, f) for _, child in parts for f in self.fields]
                 dr.forward_to(*outputs, flags=dr.ADFlag.ClearInterior)  # keeps the parameters' tangents
                 dr.scatter_add(dL, dr.grad(contrib), root)
                 if not deepest:
                     width = dr.width(levels[depth + 1][0].o)
                     tangent = {}
-                    for f in FIELDS:
+                    for f in self.fields:
                         t = dr.zeros(type(getattr(queue, f)), width)
                         for (live, child), (pos, _) in zip(parts, links, strict=True):
                             dr.scatter(t, dr.grad(getattr(child, f)), pos, live)
