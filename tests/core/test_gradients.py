@@ -234,3 +234,31 @@ def test_moving_glass_sphere_colour_and_eta_match_finite_differences():
     # Measured: 1.1e-5 and 6.3e-4.
     check(sc, "glass.bsdf.transmittance", DIRECTION, 1e-2, 2e-3)
     check(sc, "glass.bsdf.eta", mi.Float(1.0), 1e-3, 5e-3)
+
+
+def test_the_reverse_sweep_reduces_parameter_adjoints_inside_its_kernels():
+    # Dr.Jit's default on the LLVM backend replicates a small scatter-add target per thread and reduces it
+    # afterwards (a memset, copies and a block reduction per parameter channel and depth: 192 block
+    # reductions of one element in a classic-scene backward). The replay pre-sums per packet instead, for
+    # whitted_bsdf's constants and a Mitsuba texture's alike, and leaves Dr.Jit's setting as it found it.
+    checker = {"type": "checkerboard", "color0": {"type": "rgb", "value": [0.8, 0.2, 0.1]},
+               "color1": {"type": "rgb", "value": [0.2, 0.3, 0.9]}}
+    floor = {**SHADOWED["floor"], "bsdf": whitted_bsdf(diffuse_reflectance=checker)}
+    sc = scene({**SHADOWED, "floor": floor}, TRANSMISSIVE)
+    params = mi.traverse(sc)
+    keys = ("glass.bsdf.transmittance", "glass.bsdf.eta", "floor.bsdf.diffuse_reflectance.color0.value")
+    for key in keys:
+        dr.enable_grad(params[key])
+    params.update()
+    integrator, threshold = sc.integrator(), dr.expand_threshold()
+    grad_in = dr.full(mi.TensorXf, 1.0, (RES[1], RES[0], 3))
+    for _ in range(3):  # (the third replays the recordings of the first two)
+        dr.set_flag(dr.JitFlag.KernelHistory, True)
+        dr.kernel_history()
+        integrator.render_backward(sc, params, grad_in, seed=SEED)
+        dr.eval([dr.grad(params[key]) for key in keys])
+        launches = dr.kernel_history()
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    assert all(np.all(np.array(dr.grad(params[key])) != 0) for key in keys)
+    assert not [e for e in launches if e["type"] == dr.KernelType.BlockReduce and e["size"] <= 1]
+    assert dr.expand_threshold() == threshold
