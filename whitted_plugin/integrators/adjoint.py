@@ -185,8 +185,9 @@ class Replay:
         return self._states[key]
 
     def _frozen_fn(self, name: str):
-        """:meth:`_children` or :meth:`_adjoint` (``name``) as a frozen function (``dr.freeze``, which
-        records an AD traversal too), keyed as the wavefront's own frozen step is; made on first use.
+        """:meth:`_children`, :meth:`_adjoint` or :meth:`_adjoint_pair` (``name``) as a frozen function
+        (``dr.freeze``, which records an AD traversal too), keyed as the wavefront's own frozen step is;
+        made on first use.
         Literal outputs are made computed (:func:`.wavefront._computed`): a zero gradient replayed as
         recorded would keep the recording's width."""
         if name not in self._frozen:
@@ -194,9 +195,17 @@ class Replay:
             if name == "children":  # (scene, table, lobes, queue, seed, depth, level, eye, index_table)
                 self._frozen[name] = freeze(lambda *a: _computed(ref()._children(*a), a[3].slot),
                                             lambda *a: ref()._state(*a[:7], False), FROZEN_LIMIT)
-            else:  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
+            elif name == "adjoint":  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
                 self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
                                             lambda *a: ref()._state(*a[:4], *a[7:11]), FROZEN_LIMIT)
+            else:  # "pair": (scene, table, lobes, deep, shallow, dL, below, seed, eye, index_table)
+                def state(scene, table, lobes, deep, shallow, dL, below, seed, *_):
+                    (q1, _, d1, l1, last), (q0, _, d0, l0, _) = deep, shallow
+                    return (ref()._state(scene, table, lobes, q1, seed, d1, l1, last)
+                            + ref()._state(scene, table, lobes, q0, seed, d0, l0, False))
+
+                self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint_pair(*a), a[4][0].slot), state,
+                                            FROZEN_LIMIT)
         return self._frozen[name]
 
     def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f, freeze: bool = True) -> None:
@@ -208,34 +217,58 @@ class Replay:
         _, levels = self._levels(scene, table, lobes, ray, ids, seed, freeze)
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         dL = dr.detach(dL)
-        step, inputs = self._adjoint, (table, lobes)
-        if freeze and self.can_freeze(table, ray) and lobes.key not in self._unfrozen:
-            step, inputs = self._frozen_fn("adjoint"), wf._frozen_inputs(table, lobes)
+        frozen = freeze and self.can_freeze(table, ray) and lobes.key not in self._unfrozen
+        inputs = wf._frozen_inputs(table, lobes) if frozen else (table, lobes)
+
+        def at(k: int) -> tuple:  # depth k's (queue, root, depth, phase, deepest)
+            return levels[k][0], levels[k][1], dr.opaque(mi.UInt32, k), wf.phase(k), k + 1 == len(levels)
+
         with _local_reductions():  # (the parameters' adjoints are traced by each depth's step)
             below = None  # (δqueue, child links) of the depth below
-            for depth in reversed(range(len(levels))):
-                queue, root, _ = levels[depth]
-                deepest = depth + 1 == len(levels)  # its children are all dead (or it is the last depth)
-                eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
-                args = (queue, root, dL, below, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), deepest, eye,
-                        index_table)
+            depth = len(levels) - 1
+            while depth >= 0:
+                # Recorded, two depths a call (one traversal of the inputs for both); else one a call.
+                top = depth - 1 if frozen and depth >= 1 else depth
+                eye = (ray.maxt, ray.time, ray.wavelengths) if top == 0 else None
                 try:
-                    adjoint = step(scene, *inputs, *args)
+                    if top < depth:
+                        adjoint = self._frozen_fn("pair")(scene, *inputs, at(depth), (*at(top)[:4], levels[top][2]), dL,
+                                                          below, seed, eye, index_table)
+                    else:
+                        queue, root, k, level, deepest = at(depth)
+                        step = self._frozen_fn("adjoint") if frozen else self._adjoint
+                        adjoint = step(scene, *inputs, queue, root, dL, below, seed, k, level, deepest, eye,
+                                       index_table)
                 except RuntimeError as e:
-                    if step == self._adjoint or "record" not in str(e):
+                    if not frozen or "record" not in str(e):
                         raise
                     log.info("whitted: the adjoint step cannot be recorded for this scene (%s); tracing it at every "
                              "depth instead", str(e).splitlines()[0][:160])
                     self._unfrozen.add(lobes.key)
-                    step, inputs = self._adjoint, (table, lobes)
-                    adjoint = step(scene, *inputs, *args)
-                if depth == 0:  # (no queue gradients; the parameters' share evaluated now, as at the other depths)
+                    frozen, inputs = False, (table, lobes)
+                    continue
+                if top == 0:  # (no queue gradients; the parameters' share evaluated now, as at the other depths)
                     dr.eval()
                     break
                 adjoint = dict(zip(self.fields, adjoint, strict=True))
                 dr.eval(adjoint)
-                below = (adjoint, levels[depth - 1][2])
-                levels[depth] = None  # this depth's queue is no longer needed
+                below = (adjoint, levels[top - 1][2])
+                levels[depth] = levels[top] = None  # these depths' queues are no longer needed
+                depth = top - 1
+
+    def _adjoint_pair(self, scene, table, lobes, deep: tuple, shallow: tuple, dL, below, seed, eye,
+                      index_table):
+        """Two depths of the reverse sweep in one call: :meth:`_adjoint` of ``deep`` (queue, root, depth,
+        phase, deepest), then of ``shallow`` (the same, its child links in place of ``deepest``) from the
+        first's ``δqueue``; returns the shallow depth's."""
+        queue, root, depth, level, last = deep
+        adjoint = self._adjoint(scene, table, lobes, queue, root, dL, below, seed, depth, level, last, None,
+                                index_table)
+        adjoint = dict(zip(self.fields, adjoint, strict=True))
+        dr.eval(adjoint)
+        queue, root, depth, level, links = shallow
+        return self._adjoint(scene, table, lobes, queue, root, dL, (adjoint, links), seed, depth, level, False, eye,
+                             index_table)
 
     def forward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed) -> mi.Color3f:
         """The tangent of each tree's radiance, from the tangents set on the scene parameters."""
