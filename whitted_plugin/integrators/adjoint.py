@@ -48,6 +48,9 @@ RAY_FIELDS = FIELDS[:3]
 # the scene keeps between depths (a bitmap's texture is an AD function of its ``data``), and the next
 # depth's derivatives pass through them again. (The depth's own graph goes when its arrays do.)
 KEEP_EDGES = dr.ADFlag.ClearVertices
+# Depths of the recorded reverse sweep per call: each call traverses the scene and the other inputs once (a
+# few tenths of a millisecond), and copies each parameter's gradient, an input it adds into, once.
+RUN = 4
 
 
 def _dot(a, b) -> mi.Float:
@@ -185,7 +188,7 @@ class Replay:
         return self._states[key]
 
     def _frozen_fn(self, name: str):
-        """:meth:`_children`, :meth:`_adjoint` or :meth:`_adjoint_pair` (``name``) as a frozen function
+        """:meth:`_children`, :meth:`_adjoint` or :meth:`_adjoint_run` (``name``) as a frozen function
         (``dr.freeze``, which records an AD traversal too), keyed as the wavefront's own frozen step is;
         made on first use.
         Literal outputs are made computed (:func:`.wavefront._computed`): a zero gradient replayed as
@@ -198,13 +201,12 @@ class Replay:
             elif name == "adjoint":  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
                 self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
                                             lambda *a: ref()._state(*a[:4], *a[7:11]), FROZEN_LIMIT)
-            else:  # "pair": (scene, table, lobes, deep, shallow, dL, below, seed, eye, index_table)
-                def state(scene, table, lobes, deep, shallow, dL, below, seed, *_):
-                    (q1, _, d1, l1, last), (q0, _, d0, l0, _) = deep, shallow
-                    return (ref()._state(scene, table, lobes, q1, seed, d1, l1, last)
-                            + ref()._state(scene, table, lobes, q0, seed, d0, l0, False))
+            else:  # "run": (scene, table, lobes, run, dL, below, seed, eye, index_table)
+                def state(scene, table, lobes, run, dL, below, seed, *_):
+                    return [x for queue, _, depth, level, last, _ in run
+                            for x in ref()._state(scene, table, lobes, queue, seed, depth, level, last)]
 
-                self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint_pair(*a), a[4][0].slot), state,
+                self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint_run(*a), a[3][-1][0].slot), state,
                                             FROZEN_LIMIT)
         return self._frozen[name]
 
@@ -220,25 +222,25 @@ class Replay:
         frozen = freeze and self.can_freeze(table, ray) and lobes.key not in self._unfrozen
         inputs = wf._frozen_inputs(table, lobes) if frozen else (table, lobes)
 
-        def at(k: int) -> tuple:  # depth k's (queue, root, depth, phase, deepest)
-            return levels[k][0], levels[k][1], dr.opaque(mi.UInt32, k), wf.phase(k), k + 1 == len(levels)
+        def at(k: int) -> tuple:  # depth k's (queue, root, depth, phase, deepest, child links)
+            return (levels[k][0], levels[k][1], dr.opaque(mi.UInt32, k), wf.phase(k), k + 1 == len(levels),
+                    levels[k][2])
 
         with _local_reductions():  # (the parameters' adjoints are traced by each depth's step)
             below = None  # (δqueue, child links) of the depth below
             depth = len(levels) - 1
             while depth >= 0:
-                # Recorded, two depths a call (one traversal of the inputs for both); else one a call.
-                top = depth - 1 if frozen and depth >= 1 else depth
+                # Recorded, RUN depths a call (one traversal of the inputs for all); else one a call.
+                top = max(depth - RUN + 1, 0) if frozen else depth
                 eye = (ray.maxt, ray.time, ray.wavelengths) if top == 0 else None
                 try:
-                    if top < depth:
-                        adjoint = self._frozen_fn("pair")(scene, *inputs, at(depth), (*at(top)[:4], levels[top][2]), dL,
-                                                          below, seed, eye, index_table)
+                    if frozen:
+                        run = tuple(at(k) for k in range(depth, top - 1, -1))
+                        adjoint = self._frozen_fn("run")(scene, *inputs, run, dL, below, seed, eye, index_table)
                     else:
-                        queue, root, k, level, deepest = at(depth)
-                        step = self._frozen_fn("adjoint") if frozen else self._adjoint
-                        adjoint = step(scene, *inputs, queue, root, dL, below, seed, k, level, deepest, eye,
-                                       index_table)
+                        queue, root, k, level, deepest, _ = at(depth)
+                        adjoint = self._adjoint(scene, *inputs, queue, root, dL, below, seed, k, level, deepest, eye,
+                                                index_table)
                 except RuntimeError as e:
                     if not frozen or "record" not in str(e):
                         raise
@@ -253,22 +255,23 @@ class Replay:
                 adjoint = dict(zip(self.fields, adjoint, strict=True))
                 dr.eval(adjoint)
                 below = (adjoint, levels[top - 1][2])
-                levels[depth] = levels[top] = None  # these depths' queues are no longer needed
+                for k in range(top, depth + 1):
+                    levels[k] = None  # these depths' queues are no longer needed
                 depth = top - 1
 
-    def _adjoint_pair(self, scene, table, lobes, deep: tuple, shallow: tuple, dL, below, seed, eye,
-                      index_table):
-        """Two depths of the reverse sweep in one call: :meth:`_adjoint` of ``deep`` (queue, root, depth,
-        phase, deepest), then of ``shallow`` (the same, its child links in place of ``deepest``) from the
-        first's ``δqueue``; returns the shallow depth's."""
-        queue, root, depth, level, last = deep
-        adjoint = self._adjoint(scene, table, lobes, queue, root, dL, below, seed, depth, level, last, None,
-                                index_table)
-        adjoint = dict(zip(self.fields, adjoint, strict=True))
-        dr.eval(adjoint)
-        queue, root, depth, level, links = shallow
-        return self._adjoint(scene, table, lobes, queue, root, dL, (adjoint, links), seed, depth, level, False, eye,
-                             index_table)
+    def _adjoint_run(self, scene, table, lobes, run: tuple, dL, below, seed, eye, index_table):
+        """Consecutive depths of the reverse sweep in one call, deepest first: :meth:`_adjoint` of each
+        of ``run``'s depths (queue, root, depth, phase, deepest, child links), each from the ``δqueue``
+        of the one before (the first from ``below``); returns the last's."""
+        adjoint = None
+        for i, (queue, root, depth, level, last, links) in enumerate(run):
+            if adjoint is not None:
+                adjoint = dict(zip(self.fields, adjoint, strict=True))
+                dr.eval(adjoint)
+                below = (adjoint, links)
+            adjoint = self._adjoint(scene, table, lobes, queue, root, dL, below, seed, depth, level, last,
+                                    eye if i + 1 == len(run) else None, index_table)
+        return adjoint
 
     def forward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed) -> mi.Color3f:
         """The tangent of each tree's radiance, from the tangents set on the scene parameters."""
