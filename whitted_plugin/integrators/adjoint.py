@@ -111,7 +111,7 @@ class Replay:
         return self.wavefront.step(scene, table, lobes, queue, seed, depth, level, False, eye, index_table,
                                    evaluate=False)[2]
 
-    def _levels(self, scene, table, lobes, ray, ids, seed, freeze: bool):
+    def _levels(self, scene, table, lobes, ray, ids, seed):
         """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
         child links (recorded and replayed, :meth:`_frozen_fn`, where the forward's step may be)."""
         wf = self.wavefront
@@ -125,7 +125,7 @@ class Replay:
         levels = []
         self._states.clear()  # (what keys them may have changed since the last sweep: params.update())
         children, inputs = self._children, (table, lobes)
-        if freeze and self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
+        if self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
             children, inputs = self._frozen_fn("children"), wf._frozen_inputs(table, lobes)
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         with dr.suspend_grad():
@@ -189,7 +189,7 @@ class Replay:
         return self._states[key]
 
     def _frozen_fn(self, name: str):
-        """:meth:`_children`, :meth:`_adjoint` or :meth:`_adjoint_run` (``name``) as a frozen function
+        """:meth:`_children` or :meth:`_adjoint_run` (``name``: "children" or "run") as a frozen function
         (``dr.freeze``, which records an AD traversal too), keyed as the wavefront's own frozen step is;
         made on first use.
         Literal outputs are made computed (:func:`.wavefront._computed`): a zero gradient replayed as
@@ -199,9 +199,6 @@ class Replay:
             if name == "children":  # (scene, table, lobes, queue, seed, depth, level, eye, index_table)
                 self._frozen[name] = freeze(lambda *a: _computed(ref()._children(*a), a[3].slot),
                                             lambda *a: ref()._state(*a[:7], False), FROZEN_LIMIT)
-            elif name == "adjoint":  # (scene, table, lobes, queue, root, dL, below, seed, depth, level, last, ...)
-                self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint(*a), a[3].slot),
-                                            lambda *a: ref()._state(*a[:4], *a[7:11]), FROZEN_LIMIT)
             else:  # "run": (scene, table, lobes, run, dL, below, seed, eye, index_table)
                 def state(scene, table, lobes, run, dL, below, seed, *_):
                     return [x for queue, _, depth, level, last, _ in run
@@ -211,16 +208,16 @@ class Replay:
                                             FROZEN_LIMIT)
         return self._frozen[name]
 
-    def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f, freeze: bool = True) -> None:
-        """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients;
-        ``freeze``: replay recorded steps where :meth:`can_freeze` allows (else trace every depth)."""
+    def backward(self, scene, table, lobes, ray: mi.Ray3f, ids, seed, dL: mi.Color3f) -> None:
+        """Accumulate ``δL`` (the adjoint of each tree's radiance) into the scene parameters' gradients,
+        replaying recorded steps where :meth:`can_freeze` allows (else tracing every depth)."""
         wf = self.wavefront
         seed = dr.opaque(mi.UInt32, seed)
         ray = dr.detach(ray)
-        _, levels = self._levels(scene, table, lobes, ray, ids, seed, freeze)
+        _, levels = self._levels(scene, table, lobes, ray, ids, seed)
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         dL = dr.detach(dL)
-        frozen = freeze and self.can_freeze(table, ray) and lobes.key not in self._unfrozen
+        frozen = self.can_freeze(table, ray) and lobes.key not in self._unfrozen
         inputs = wf._frozen_inputs(table, lobes) if frozen else (table, lobes)
 
         def at(k: int) -> tuple:  # depth k's (queue, root, depth, phase, deepest, child links)
@@ -278,7 +275,7 @@ class Replay:
         """The tangent of each tree's radiance, from the tangents set on the scene parameters."""
         seed = dr.opaque(mi.UInt32, seed)
         ray = dr.detach(ray)
-        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed, True)
+        Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
         dL = dr.zeros(mi.Color3f, dr.width(ray))
         tangent = None  # the tangents of this depth's queue
         for depth, (queue, root, links) in enumerate(levels):
