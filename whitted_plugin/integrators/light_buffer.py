@@ -73,11 +73,25 @@ def _prims(shape: mi.Shape) -> int:
 
 def _version(shape: mi.Shape):
     """What changes when a cacheable shape's geometry does: a mesh's vertex and face buffers (a
-    parameter update assigns new ones), a sphere's bounding box (its centre and radius)."""
+    parameter update assigns new ones; they are compared by JIT index, and held with the version, since
+    Dr.Jit reuses a released array's index), a sphere's bounding box (its centre and radius)."""
     if shape.is_mesh():
-        return shape.vertex_positions_buffer().index, shape.faces_buffer().index
+        buffers = (shape.vertex_positions_buffer(), shape.faces_buffer())
+        return _Held(tuple(b.index for b in buffers), buffers)
     box = shape.bbox()
     return tuple(box.min), tuple(box.max)
+
+
+class _Held:
+    """A version key (compared by ``key`` alone) that keeps ``arrays`` alive with it."""
+
+    def __init__(self, key: tuple, arrays: tuple):
+        self.key, self.arrays = key, arrays
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Held) and self.key == other.key
+
+    __hash__ = None
 
 
 def _triangles(mesh: mi.Mesh) -> mi.Float:
