@@ -63,10 +63,13 @@ def test_max_depth_d_is_path_with_d_plus_1_less_emitters_seen_past_the_last_hit(
 
 
 def test_unlimited_depth_ends_between_parallel_mirrors_and_equals_a_deep_finite_tree():
+    # A box filter: a splatting filter's atomic adds vary in the last bits under load (measured: the same
+    # scene rendered twice differed in 2 of 60 pairs with the default gaussian while other processes ran).
     mirrors = {"type": "scene",
                "sensor": {"type": "perspective", "fov": 30, "to_world": T().look_at(origin=[0, 0, 0], target=[0, 0, 1],
                                                                                     up=[0, 1, 0]),
-                          "film": {"type": "hdrfilm", "width": 8, "height": 8, "pixel_format": "rgb"}},
+                          "film": {"type": "hdrfilm", "width": 8, "height": 8, "pixel_format": "rgb",
+                                   "rfilter": {"type": "box"}}},
                "front": {"type": "rectangle", "to_world": T().translate([0, 0, 1]).rotate([0, 1, 0], 180).scale(5),
                          "bsdf": {"type": "conductor", "specular_reflectance": 0.5}},
                "back": {"type": "rectangle", "to_world": T().translate([0, 0, -1]).scale(5),
