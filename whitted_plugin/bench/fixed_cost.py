@@ -9,11 +9,14 @@ On the classic scene at 1 spp (the scene's sampler, box filter), warm, medians o
   CPU time of the Python thread;
 * ``live_scenes``: the same 64 x 64 frame with 1, 5 and 10 copies of the scene alive in the process;
 * ``own_rays``: the frame against its own rays traced alone: the camera rays and each depth's queue
-  through ``ray_intersect`` (every field evaluated), then, from each hit, one shadow segment to
+  through the frame's own intersector's ``ray_intersect`` (every field evaluated; Embree, or the
+  small-scene tracer of :mod:`..integrators.small_scene`), then, from each hit, one shadow segment to
   the scene's point light through ``ray_test`` (timed with and without those shadow segments: their
   share of the frame bounds what a light buffer, a cached occluder per light and pixel, could save);
 * ``rays_vs_intersect``: rays per second of the frame against ``ray_intersect`` on as many camera
-  rays in the same run (best runs), at 512^2 1 spp and 1024^2 4 spp (the bench's item 1 rays);
+  rays in the same run (best runs), at 512^2 1 spp and 1024^2 4 spp (the bench's item 1 rays); where
+  the frame's rays skip Embree (the small-scene tracer), the same frame through Embree too, and the
+  frame against the tracer's own ``ray_intersect``;
 * ``lane_utilisation``: at the same points, how much of the tree walk's packets is useful work: a
   lane walks one sample's tree (one loop iteration per node below the root, whose step runs before
   the loop), and a packet of 16 (AVX-512) or 8 lanes iterates while any of its lanes has work.
@@ -140,6 +143,18 @@ def _recorded_rays(scene: mi.Scene) -> list:
     return depths
 
 
+def _intersector(scene: mi.Scene):
+    """What the scene's whitted integrator intersects rays with (prepared: see :mod:`..integrators.small_scene`)."""
+    lobes = scene.integrator().scene_lobes(scene)
+    if lobes.tracer is not None:
+        lobes.tracer.prepare()
+    return lobes.intersector(scene)
+
+
+def _intersector_name(tracer) -> str:
+    return "embree" if isinstance(tracer, mi.Scene) else "small scene (in the kernel)"
+
+
 def own_rays(res: int = 512, repeats: int = 5) -> dict:
     """The frame against its own rays traced alone (see the module docstring)."""
     scene = classic_scene((res, res))
@@ -148,10 +163,11 @@ def own_rays(res: int = 512, repeats: int = 5) -> dict:
     depths = _recorded_rays(scene)
     lights = [e for e in scene.emitters() if mi.has_flag(e.flags(), mi.EmitterFlags.DeltaPosition)]
     light_p = mi.Point3f(mi.traverse(lights[0])["position"]) if lights else None
+    tracer = _intersector(scene)  # the frame's own: the small-scene tracer where the scene has one
 
     def depth_rays(o, d, maxt, lit=None):
-        si = scene.ray_intersect(mi.Ray3f(o, d, maxt, 0.0, mi.Color0f()))
-        blocked = None if lit is None else scene.ray_test(si.spawn_ray_to(light_p), lit)
+        si = tracer.ray_intersect(mi.Ray3f(o, d, maxt, 0.0, mi.Color0f()))
+        blocked = None if lit is None else tracer.ray_test(si.spawn_ray_to(light_p), lit)
         return si, blocked
 
     # Which hits cast a shadow ray, found before timing: front-facing hits that face the light (what
@@ -178,7 +194,7 @@ def own_rays(res: int = 512, repeats: int = 5) -> dict:
     return {"resolution": res, "spp": 1, "frame_ms": 1e3 * frame.median, "alone_ms": 1e3 * timing.median,
             "frame_vs_alone": frame.median / timing.median,
             "per_ray_vs_alone": (frame.median / stats.rays) / (timing.median / count), "depths": len(depths),
-            "rays_alone": count, "rays_frame": stats.rays,
+            "rays_alone": count, "rays_frame": stats.rays, "intersector": _intersector_name(tracer),
             "shadow_ms": 1e3 * max(0.0, timing.median - unshadowed.median),
             "shadow_share_of_frame": max(0.0, timing.median - unshadowed.median) / frame.median}
 
@@ -221,18 +237,32 @@ def lane_utilisation(res: int, spp: int, widths=(16, 8)) -> dict:
 
 
 def rays_vs_intersect(points=RATIO_POINTS, repeats: int = 5, limit_repeats: int = 5) -> list[dict]:
-    """Rays/s of whitted against ray_intersect on as many camera rays, in the same run (best runs)."""
+    """Rays/s of whitted against ray_intersect on as many camera rays, in the same run (best runs);
+    where the frame's rays go through the small-scene tracer, also the same frame through Embree and
+    the tracer's own ``ray_intersect`` on the camera rays."""
     rows = []
     for res, spp in points:
         scene = classic_scene((res, res))
+        tracer = _intersector(scene)
         lim = limit.measure(scene, spp, limit_repeats)
         timing, _ = time_runs(lambda k, s=scene, n=spp: render(s, n, seed=0), repeats, warmup=1)
         rays = scene.integrator().stats.rays
         rate = rays / timing.best
-        rows.append({"resolution": res, "spp": spp, "rays": rays, "frame_s_best": timing.best,
-                     "frame_s_median": timing.median, "rays_per_s": rate,
-                     "ray_intersect_rays_per_s": lim["ray_intersect"]["rays_per_s"],
-                     "ratio": rate / lim["ray_intersect"]["rays_per_s"]})
+        isect = lim["ray_intersect"]["rays_per_s"]
+        row = {"resolution": res, "spp": spp, "rays": rays, "frame_s_best": timing.best,
+               "frame_s_median": timing.median, "rays_per_s": rate, "ray_intersect_rays_per_s": isect,
+               "ratio": rate / isect, "intersector": _intersector_name(tracer)}
+        if not isinstance(tracer, mi.Scene):
+            own = limit.measure(scene, spp, limit_repeats, tracer)["ray_intersect"]["rays_per_s"]
+            embree = classic_scene((res, res))
+            embree.integrator().small_scene = False
+            t_embree, _ = time_runs(lambda k, s=embree, n=spp: render(s, n, seed=0), repeats, warmup=1)
+            rays_embree = embree.integrator().stats.rays
+            row.update({"own_intersect_rays_per_s": own, "ratio_to_own_intersect": rate / own,
+                        "embree_frame_s_best": t_embree.best, "embree_rays_per_s": rays_embree / t_embree.best,
+                        "embree_ratio": rays_embree / t_embree.best / isect})
+            del embree
+        rows.append(row)
         del scene
     return rows
 

@@ -88,16 +88,18 @@ def _test(scene: mi.Scene, rays: mi.Ray3f, facts: dict) -> float:
     return t
 
 
-def measure(scene: mi.Scene, spp: int, repeats: int) -> dict:
+def measure(scene: mi.Scene, spp: int, repeats: int, tracer=None) -> dict:
     """Rays per second of the three queries on ``scene``'s camera rays (``spp`` per pixel): the best
-    run (interference on a shared machine only ever slows a run down), the median beside it."""
+    run (interference on a shared machine only ever slows a run down), the median beside it.
+    ``tracer``: something else with the scene's queries (a prepared
+    :class:`~whitted_plugin.integrators.small_scene.SmallScene`) to time instead of the scene."""
     sensor = scene.sensors()[0]
     w, h = sensor.film().crop_size()
     rays = w * h * spp
     out: dict = {"rays": rays, "resolution": [w, h], "spp": spp}
     for name, query, seed in (("ray_intersect", _intersect, 1000), ("ray_intersect_preliminary", _preliminary, 2000),
                               ("ray_test", _test, 3000)):
-        timing, facts = _timed(scene, sensor, spp, repeats, seed, query)
+        timing, facts = _timed(scene if tracer is None else tracer, sensor, spp, repeats, seed, query)
         out[name] = {**timing.to_dict(), "rays_per_s": rays / timing.best, "rays_per_s_median": rays / timing.median,
                      **facts}
     isect, test = out["ray_intersect"], out["ray_test"]

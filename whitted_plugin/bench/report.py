@@ -190,12 +190,18 @@ def table(r: dict) -> str:
         o = f["own_rays"]
         row(f"frame against its own rays alone ({o['resolution']}^2)",
             f"{o['frame_ms']:.1f} ms against {o['alone_ms']:.1f} ms = {o['frame_vs_alone']:.2f}x "
-            f"({o['rays_frame']:,} rays cast, {o['rays_alone']:,} replayed; per ray {o['per_ray_vs_alone']:.2f}x)")
+            f"({o['rays_frame']:,} rays cast, {o['rays_alone']:,} replayed; per ray {o['per_ray_vs_alone']:.2f}x; "
+            f"{o.get('intersector', 'embree')})")
         row("  shadow segments alone (a light buffer saves at most this)",
             f"{o['shadow_ms']:.1f} ms = {100 * o['shadow_share_of_frame']:.0f} % of the frame")
         for x in f["rays_vs_intersect"]:
             row(f"rays/s at {x['resolution']}^2 {x['spp']} spp (best run)",
-                f"{_m(x['rays_per_s'])} against ray_intersect {_m(x['ray_intersect_rays_per_s'])}: {x['ratio']:.2f}")
+                f"{_m(x['rays_per_s'])} against ray_intersect {_m(x['ray_intersect_rays_per_s'])}: {x['ratio']:.2f}"
+                f" ({x.get('intersector', 'embree')})")
+            if "embree_rays_per_s" in x:
+                row("  the same frame through Embree; the small-scene tracer's own ray_intersect",
+                    f"{_m(x['embree_rays_per_s'])}: {x['embree_ratio']:.2f}; {_m(x['own_intersect_rays_per_s'])} "
+                    f"(the frame {x['ratio_to_own_intersect']:.2f} of it)")
         for x in f.get("lane_utilisation", []):
             row(f"  tree walk's packets busy at {x['resolution']}^2 {x['spp']} spp",
                 f"{100 * x['step_16']:.0f} % of 16 lanes ({100 * x['loop_16']:.0f} % in the loop; 8 lanes: "

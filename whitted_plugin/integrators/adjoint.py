@@ -116,6 +116,8 @@ class Replay:
         child links (recorded and replayed, :meth:`_frozen_fn`, where the forward's step may be)."""
         wf = self.wavefront
         wf.foreign = wf.foreign_key.of(scene.shapes())  # (the scene may have changed since the last trace)
+        if lobes.tracer is not None:
+            lobes.tracer.prepare()
         vis = lobes.visibility
         Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
         n = dr.width(ray)

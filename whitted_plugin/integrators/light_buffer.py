@@ -245,14 +245,15 @@ class LightBuffer:
         ib = dr.clip(mi.Int32(dr.floor((b * 0.5 + 0.5) * n)), 0, n - 1)
         return (k * n + mi.UInt32(ib)) * n + mi.UInt32(ia)
 
-    def blocked(self, scene: mi.Scene, si: mi.SurfaceInteraction3f, ds: mi.DirectionSample3f, ray: mi.Ray3f,
+    def blocked(self, tracer, si: mi.SurfaceInteraction3f, ds: mi.DirectionSample3f, ray: mi.Ray3f,
                 k: mi.UInt32, active: mi.Bool, eye: bool = False) -> mi.Bool:
         """Whether the shadow segment ``ray`` (from ``si`` to ``ds.p``, table entry ``k``; ``eye``: at the
-        eye rays' hits) is blocked: the scene's ``ray_test`` answer, found through the cell's occluder first."""
-        cached, found = self.test(scene, si, ds, ray, k, active, eye)
+        eye rays' hits) is blocked: the ``ray_test`` answer of ``tracer`` (the scene, or what answers its ray
+        queries: :meth:`.lobes.SceneLobes.intersector`), found through the cell's occluder first."""
+        cached, found = self.test(tracer, si, ds, ray, k, active, eye)
         return cached | found
 
-    def test(self, scene: mi.Scene, si: mi.SurfaceInteraction3f, ds: mi.DirectionSample3f, ray: mi.Ray3f,
+    def test(self, tracer, si: mi.SurfaceInteraction3f, ds: mi.DirectionSample3f, ray: mi.Ray3f,
              k: mi.UInt32, active: mi.Bool, eye: bool = False) -> tuple[mi.Bool, mi.Bool]:
         """:meth:`blocked` in its two parts: the rays the cached occluder blocks, and those the scene
         found blocked among the rest (the bench counts the first)."""
@@ -271,11 +272,11 @@ class LightBuffer:
         cached = (_triangle_blocks(p0, e1, e2, ray, mesh)
                   | _sphere_blocks(mi.Point3f(sphere.x, sphere.y, sphere.z), sphere.w, ray, ball))
         rest = active & ~cached
-        found = rest & scene.ray_test(ray, rest)
+        found = rest & tracer.ray_test(ray, rest)
         # The occluder of the rays the scene found blocked, for the next trace: the closest hit is asked
         # only of them (measured: asked of every ray instead of the any-hit test, it cost 14x ray_test on
         # the classic scene, where fetching the shape and primitive dominates).
-        pi = scene.ray_intersect_preliminary(ray, False, found)
+        pi = tracer.ray_intersect_preliminary(ray, False, found)
         hit = dr.reinterpret_array(mi.UInt32, pi.shape)
         keep = found & pi.is_valid() & (dr.reinterpret_array(mi.UInt32, pi.instance) == 0)
         keep &= hit < dr.width(self.prims)

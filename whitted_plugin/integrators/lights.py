@@ -223,12 +223,12 @@ class Lighting:
         if not self.transmissive:
             vis = lobes.visibility
             if vis is not None and vis.shadow:  # shapes that cast no shadow are passed through
-                blocked, n = vis.occluded(scene, ray, active)
+                blocked, n = vis.occluded(lobes.intersector(scene), ray, active)
                 return dr.select(blocked, 0.0, mi.Color3f(1.0)), n
             if buffer is None or dr.grad_enabled(ray):
-                blocked = scene.ray_test(ray, active)
+                blocked = lobes.intersector(scene).ray_test(ray, active)
             else:
-                blocked = buffer.blocked(scene, si, ds, ray, k, active, eye)
+                blocked = buffer.blocked(lobes.intersector(scene), si, ds, ray, k, active, eye)
             return dr.select(blocked, 0.0, mi.Color3f(1.0)), mi.UInt32(dr.select(active, 1, 0))
         return self._transmittance(scene, lobes, ray, ds, active)
 
@@ -254,13 +254,14 @@ class Lighting:
         # carries its mask as an integer (Dr.Jit 1.5's LLVM backend miscompiles a mask in the state
         # that a reverse-mode loop stores: "defined with type '<16 x i8>' but expected '<16 x i1>'").
         tracked = dr.grad_enabled(ray)
+        tracer = lobes.intersector(scene)
 
         def cond(ray, T, rays, segment, active):
             return active != 0 if tracked else active
 
         def body(ray, T, rays, segment, active):
             active = active != 0 if tracked else active
-            si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
+            si = tracer.ray_intersect(ray, mi.RayFlags.All, False, active)
             rays += dr.select(active, 1, 0)
             hit = active & si.is_valid()
             bsdf = si.bsdf(ray)
@@ -279,7 +280,7 @@ class Lighting:
             ray = dr.select(active, si.spawn_ray_to(target), ray)
             return ray, T, rays, segment, dr.select(active, mi.UInt32(1), 0) if tracked else active
 
-        blocked = scene.ray_test(ray, active)
+        blocked = tracer.ray_test(ray, active)
         alive = dr.select(blocked, mi.UInt32(1), 0) if tracked else mi.Bool(blocked)
         _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, alive), cond, body,
                                          label="whitted_transmissive_shadow",

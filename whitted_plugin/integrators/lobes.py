@@ -217,6 +217,12 @@ class SceneLobes:
     visibility: Any = None  # the scene's per-ray visibility flags (a .visibility.Visibility), None: none
     tables: Surfaces | None = None  # per-BSDF answers (None: a scene without BSDFs; ask them)
     emitting: bool = True  # whether some shape of the scene emits (False: only the environment can be seen)
+    tracer: Any = None  # the scene's rays intersected without Embree (a .small_scene.SmallScene), None: by the scene
+
+    def intersector(self, scene: mi.Scene):
+        """What answers the tree's ray queries (``ray_intersect``, ``ray_intersect_preliminary``,
+        ``ray_test``): the small-scene tracer where the scene has one, else the scene itself."""
+        return scene if self.tracer is None else self.tracer
 
     def lobes(self, si, bsdf, mode, types, active) -> list[Lobe]:
         """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer).

@@ -84,10 +84,11 @@ class Visibility:
         through = held if env_seen else held | ~hit
         return dr.select((kind == CAMERA) & through, (beta.x + beta.y + beta.z) / 3.0, 0.0)
 
-    def intersect(self, scene: mi.Scene, ray: mi.Ray3f, kind, coherent: bool):
+    def intersect(self, tracer, ray: mi.Ray3f, kind, coherent: bool):
         """The first surface along ``ray`` that rays of ``kind`` see; returns (interaction, rays cast
         beyond the first). The interaction's ``t`` is measured from ``ray.o``; the camera's far clip
-        (``ray.maxt``) still applies to the whole ray."""
+        (``ray.maxt``) still applies to the whole ray. ``tracer``: the scene, or what answers its ray
+        queries (:meth:`.lobes.SceneLobes.intersector`)."""
         d, time, wl = ray.d, ray.time, ray.wavelengths
 
         def cond(o, maxt, t, n, active):
@@ -95,7 +96,7 @@ class Visibility:
 
         def body(o, maxt, t, n, active):
             r = mi.Ray3f(o, d, maxt, time, wl)
-            pi = scene.ray_intersect_preliminary(r, coherent, active)
+            pi = tracer.ray_intersect_preliminary(r, coherent, active)
             skip = self.hidden(pi.shape, pi.instance, kind, active & pi.is_valid())
             si = pi.compute_surface_interaction(r, mi.RayFlags.Minimal, skip)
             nxt = si.spawn_ray(d)
@@ -108,19 +109,20 @@ class Visibility:
         o, maxt, t, n, _ = dr.while_loop((mi.Point3f(ray.o), mi.Float(ray.maxt), dr.zeros(mi.Float, dr.width(d)),
                                           dr.zeros(mi.UInt32, dr.width(d)), dr.full(mi.Bool, True, dr.width(d))),
                                          cond, body, label="whitted_visibility_skip")
-        si = scene.ray_intersect(mi.Ray3f(o, d, maxt, time, wl), mi.RayFlags.All, coherent)
+        si = tracer.ray_intersect(mi.Ray3f(o, d, maxt, time, wl), mi.RayFlags.All, coherent)
         si.t = dr.select(si.is_valid(), si.t + t, si.t)
         return si, n + dr.select(n > 0, 1, 0)  # each skip cost a preliminary test; the last trace re-traces
 
-    def occluded(self, scene: mi.Scene, ray: mi.Ray3f, active) -> tuple[mi.Bool, mi.UInt32]:
-        """Whether a shadow ray (``si.spawn_ray_to``) is blocked by a surface that casts shadows, and rays cast."""
+    def occluded(self, tracer, ray: mi.Ray3f, active) -> tuple[mi.Bool, mi.UInt32]:
+        """Whether a shadow ray (``si.spawn_ray_to``) is blocked by a surface that casts shadows, and rays
+        cast (``tracer``: as for :meth:`intersect`)."""
         target = ray.o + ray.d  # spawn_ray_to's direction spans the segment
 
         def cond(ray, blocked, n, active):
             return active
 
         def body(ray, blocked, n, active):
-            pi = scene.ray_intersect_preliminary(ray, False, active)
+            pi = tracer.ray_intersect_preliminary(ray, False, active)
             n += dr.select(active, 1, 0)
             hit = active & pi.is_valid()
             skip = self.hidden(pi.shape, pi.instance, SHADOW, hit)

@@ -330,7 +330,8 @@ class Wavefront:
             vis = lobes.visibility
             surfaces = lobes.tables
             slim_lobes = _slim(lobes, visibility=vis if vis is None else _slim(vis, table=vis.table),
-                               tables=surfaces if surfaces is None else _slim(surfaces, flags=surfaces.flags))
+                               tables=surfaces if surfaces is None else _slim(surfaces, flags=surfaces.flags),
+                               tracer=lobes.tracer)
             slim_lobes.serial = next(_INPUTS_SERIAL)
             self._inputs = (table, lobes, _slim(table, **arrays), slim_lobes)
         return self._inputs[2], self._inputs[3]
@@ -376,9 +377,9 @@ class Wavefront:
         ray_d = mi.Ray3f(queue.o, queue.d, maxt, time, wavelengths)
         skipped = 0
         if vis is not None and vis.skips:  # surfaces hidden from the ray's kind are passed through
-            si, skipped = vis.intersect(scene, ray_d, queue.kind, first)
+            si, skipped = vis.intersect(lobes.intersector(scene), ray_d, queue.kind, first)
         else:
-            si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
+            si = lobes.intersector(scene).ray_intersect(ray_d, mi.RayFlags.All, first)
         hit = si.is_valid()
         held = vis.held_out(si, queue.kind, hit) if vis is not None and vis.holdout else None
         env = scene.environment() is not None and not self.hide_emitters  # Mitsuba's alpha: the world is seen

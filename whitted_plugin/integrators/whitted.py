@@ -11,7 +11,7 @@ import numpy as np
 from .. import settings
 from ..sampling import AdaptivePattern, FrameStats, pattern_for
 from ..untraversed import Holder, held
-from . import visibility
+from . import small_scene, visibility
 from .adjoint import Replay, TraceArgs, TreeOp, attached
 from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
@@ -126,6 +126,9 @@ def define() -> type:
             # ray_test in every scene tried, so no setting; the bench's light buffer item sets it before
             # the first render (the light table takes it when it is built).
             self.light_buffer = False
+            # Small scenes' rays intersected in the kernel, without Embree (:mod:`.small_scene`): no setting
+            # (it only ever measured faster where it applies); the bench turns it off to compare.
+            self.small_scene = True
 
         def aov_names(self):
             return aov_channel_names(self.config.aovs)
@@ -148,14 +151,15 @@ def define() -> type:
 
         def scene_lobes(self, scene: mi.Scene) -> SceneLobes:
             """The scene's delta lobes and composites, rebuilt when its surfaces change (keyed by the
-            shapes, which the result holds, their BSDFs and the BSDFs' lobes: :func:`.lobes.surface_key`).
-            What is approximated is logged once."""
+            shapes, which the result holds, their BSDFs and the BSDFs' lobes: :func:`.lobes.surface_key`),
+            with its visibility flags and its small-scene tracer. What is approximated is logged once."""
             shapes = list(scene.shapes())
-            key = surface_key(shapes)
+            key = (surface_key(shapes), self.small_scene)
             if self._held.lobes is None or self._held.lobes.key != key:
                 self._held.lobes = scene_lobes(scene)
                 self._held.lobes.key, self._held.lobes.shapes = key, shapes
                 self._held.lobes.visibility = visibility.build(scene, self.config)
+                self._held.lobes.tracer = small_scene.build(scene) if self.small_scene else None
                 for note in self._held.lobes.notes:
                     # Instances hide their BSDFs, so that note is a possibility, not a finding: info only.
                     (log.info if "instances" in note else log.warning)("whitted: %s", note)
@@ -191,6 +195,8 @@ def define() -> type:
             """
             table, lobes = self.light_table(scene), self.scene_lobes(scene)
             self.wavefront.foreign = self.wavefront.foreign_key.of(lobes.shapes)
+            if lobes.tracer is not None:
+                lobes.tracer.prepare()
             if table.buffer is not None:
                 table.buffer.begin(scene)
             return self.tree.tracer(table, lobes, ray).trace(scene, table, lobes, ray, seed, ids, progress)
