@@ -15,6 +15,7 @@ import drjit as dr
 import mitsuba as mi
 
 from ..sampling.random import hash_2d
+from . import direct_calls
 from .glossy import GLOSSY, Glossy
 from .lobes import SEED, TRANSMISSION, SceneLobes
 
@@ -104,7 +105,7 @@ class Lighting:
         tables = lobes.tables
         if not self.classic or table.count == 0 or tables is None or tables.seed is False:
             return None
-        return dr.dispatch(dr.select(hit, bsdf, dr.zeros(mi.BSDFPtr)), _seed_colours, si, hit)
+        return direct_calls.dispatch(bsdf, lobes.bsdfs, _seed_colours, si, hit)
 
     def direct(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, si: mi.SurfaceInteraction3f,
                bsdf: mi.BSDFPtr, slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool,
@@ -143,9 +144,9 @@ class Lighting:
         seed_everywhere = tables is not None and tables.seed is True
         seed_somewhere = tables is None or tables.seed is not False
         if self.classic and seed_somewhere:
-            c_r = bsdf.eval_diffuse_reflectance(si, active) if c_r is None else c_r
+            c_r = direct_calls.diffuse_reflectance(bsdf, lobes.bsdfs, si, active) if c_r is None else c_r
             if seed_terms is None:
-                c_p, p = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _seed_attributes, si, active)
+                c_p, p = direct_calls.dispatch(bsdf, lobes.bsdfs, _seed_attributes, si, active)
             else:
                 c_p, p = seed_terms
             if tables is None:
@@ -160,7 +161,8 @@ class Lighting:
             ds, c_l = emitter.sample_direction(si, sample, active)
             c_l *= dr.square(inv)  # average over the light's strata
             wo = si.to_local(ds.d)
-            f = None if self.classic and seed_everywhere else bsdf.eval(ctx, si, wo, active)
+            f = None if self.classic and seed_everywhere else direct_calls.bsdf_eval(
+                bsdf, lobes.bsdfs, ctx, si, wo, active)
             if mis is not None:  # the glossy part, MIS-weighted against the glossy rays
                 f_g, p_g = bsdf.eval_pdf(ctx_glossy, si, wo, active & mis)
                 f_g = glossy.glossy_value(bsdf, f_g, si, wo, active & mis)  # principled: less its diffuse part

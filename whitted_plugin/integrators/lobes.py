@@ -26,6 +26,7 @@ from typing import Any
 import drjit as dr
 import mitsuba as mi
 
+from . import direct_calls
 from .shape_ids import registry_id
 
 log = logging.getLogger("whitted_plugin")
@@ -130,10 +131,10 @@ def _own_samples(bsdf: mi.BSDF, ks: tuple, si, mode, types: int, active) -> list
     return out
 
 
-def _sample_components(bsdf, ks: tuple, si, mode, types: int, active) -> list[Lobe]:
+def _sample_components(bsdf, bsdfs: list, ks: tuple, si, mode, types: int, active) -> list[Lobe]:
     """:func:`_sample_component` for each of ``ks``, the same lobes, from one dispatch over the BSDFs
     (each samples only its own delta components) instead of one virtual call per component."""
-    samples = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _own_samples, ks, si, mode, types, active)
+    samples = direct_calls.dispatch(bsdf, bsdfs, _own_samples, ks, si, mode, types, active)
     return [Lobe(w, si.to_world(wo), active & (pdf > 0) & has_any(sampled, types)) for wo, pdf, sampled, w in samples]
 
 
@@ -243,7 +244,7 @@ class SceneLobes:
         if tables is None:
             out = [_sample_component(bsdf, k, si, mode, types, plain) for k in self.components]
         else:
-            out = _sample_components(bsdf, self.components, si, mode, types, plain)
+            out = _sample_components(bsdf, self.bsdfs, self.components, si, mode, types, plain)
         for expansion in per_bsdf:
             for k, lobe in enumerate(expansion):
                 if k == len(out):

@@ -27,6 +27,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from . import direct_calls
 from .foreign_memory import ForeignKey
 from .lights import Lighting, LightTable
 from .lobes import DELTA, SceneLobes
@@ -400,7 +401,7 @@ class Wavefront:
         if colours is not None:
             c_r, seed_terms = colours
         elif self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
-            c_r = bsdf.eval_diffuse_reflectance(si, hit)
+            c_r = direct_calls.diffuse_reflectance(bsdf, lobes.bsdfs, si, hit)
         local, shadow_rays = self.lighting.direct(
             scene, table, lobes, si, bsdf, queue.slot, seed, depth, hit, c_r, queue, level, seed_terms)
         contrib += local

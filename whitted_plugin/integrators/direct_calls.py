@@ -1,0 +1,65 @@
+"""Calls over a scene's few BSDFs made as masked direct calls instead of one virtual call.
+
+On the LLVM backend a ``dr.dispatch`` over a pointer array loops, per packet of lanes, over the
+distinct targets present, and calls each indirectly, its arguments and results passed through
+memory. Whitted's scenes have two or three BSDFs; calling each of them directly on its own lanes
+(its code inlined into the kernel, masked) and keeping each lane's own result costs less: on the
+classic scene (three BSDFs) the tree kernel took 0.89x as long with the seed colours' and the delta
+lobes' dispatches made so (512^2, medians of 15 frames, three interleaved pairs of processes: 45.0
+against 39.4-42.8 ms). Every lane runs every callee's code, so the gain turns into a loss as BSDFs
+are added: the Cornell box's six BSDFs took 1.1-1.4x as long; above :data:`MAX_DIRECT` BSDFs the
+virtual call stays.
+"""
+
+from __future__ import annotations
+
+import drjit as dr
+import mitsuba as mi
+
+MAX_DIRECT = 3  # at most this many BSDFs in the scene: masked direct calls
+
+
+def _select(mask, a, b):
+    if isinstance(a, (tuple, list)):
+        return type(a)(_select(mask, x, y) for x, y in zip(a, b, strict=True))
+    return dr.select(mask, a, b)
+
+
+def _zeros(a):
+    if isinstance(a, (tuple, list)):
+        return type(a)(_zeros(x) for x in a)
+    return dr.zeros(type(a), dr.width(a))
+
+
+def dispatch(bsdf: mi.BSDFPtr, bsdfs: list, fn, *args):
+    """``dr.dispatch(dr.select(active, bsdf, null), fn, *args)``, ``active`` being the last of
+    ``args``: ``fn(b, *args)`` for each BSDF ``b`` on its lanes, zeros on the inactive ones.
+    ``bsdfs`` must hold every BSDF that ``bsdf`` points to (the scene's: :class:`.lobes.SceneLobes`)."""
+    *rest, active = args
+    if not bsdfs or len(bsdfs) > MAX_DIRECT:
+        return dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), fn, *args)
+    out = None
+    for obj in bsdfs:
+        mine = active & (bsdf == mi.BSDFPtr(obj))
+        result = fn(obj, *rest, mine)
+        out = _select(mine, result, _zeros(result) if out is None else out)
+    return out
+
+
+def _eval(bsdf: mi.BSDF, ctx, si, wo, active):
+    return bsdf.eval(ctx, si, wo, active)
+
+
+def _diffuse(bsdf: mi.BSDF, si, active):
+    return bsdf.eval_diffuse_reflectance(si, active)
+
+
+def bsdf_eval(bsdf: mi.BSDFPtr, bsdfs: list, ctx: mi.BSDFContext, si: mi.SurfaceInteraction3f, wo: mi.Vector3f,
+              active: mi.Bool) -> mi.Color3f:
+    """``bsdf.eval(ctx, si, wo, active)`` through :func:`dispatch`."""
+    return dispatch(bsdf, bsdfs, _eval, ctx, si, wo, active)
+
+
+def diffuse_reflectance(bsdf: mi.BSDFPtr, bsdfs: list, si: mi.SurfaceInteraction3f, active: mi.Bool) -> mi.Color3f:
+    """``bsdf.eval_diffuse_reflectance(si, active)`` through :func:`dispatch`."""
+    return dispatch(bsdf, bsdfs, _diffuse, si, active)
