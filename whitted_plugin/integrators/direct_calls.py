@@ -13,10 +13,32 @@ virtual call stays.
 
 from __future__ import annotations
 
+import contextlib
+
 import drjit as dr
 import mitsuba as mi
 
 MAX_DIRECT = 3  # at most this many BSDFs in the scene: masked direct calls
+_allowed = 0  # how many allowed() blocks are open
+
+
+@contextlib.contextmanager
+def allowed():
+    """Where direct calls are made: inside this block (the integrator's ``render()``, which traces no
+    derivatives). Under AD each direct call adds every callee's graph over all lanes: the classic
+    scene's backward took 2-3x as long, so the derivatives' replay keeps the virtual calls. Either
+    way the values are the same; the choice keys the recorded steps (:func:`enabled`)."""
+    global _allowed
+    _allowed += 1
+    try:
+        yield
+    finally:
+        _allowed -= 1
+
+
+def enabled() -> bool:
+    """Whether :func:`dispatch` makes direct calls here (inside :func:`allowed`)."""
+    return _allowed > 0
 
 
 def _select(mask, a, b):
@@ -34,9 +56,10 @@ def _zeros(a):
 def dispatch(bsdf: mi.BSDFPtr, bsdfs: list, fn, *args):
     """``dr.dispatch(dr.select(active, bsdf, null), fn, *args)``, ``active`` being the last of
     ``args``: ``fn(b, *args)`` for each BSDF ``b`` on its lanes, zeros on the inactive ones.
-    ``bsdfs`` must hold every BSDF that ``bsdf`` points to (the scene's: :class:`.lobes.SceneLobes`)."""
+    ``bsdfs`` must hold every BSDF that ``bsdf`` points to (the scene's: :class:`.lobes.SceneLobes`);
+    outside :func:`allowed`, or with more than :data:`MAX_DIRECT` of them, this is ``dr.dispatch``."""
     *rest, active = args
-    if not bsdfs or len(bsdfs) > MAX_DIRECT:
+    if not _allowed or not bsdfs or len(bsdfs) > MAX_DIRECT:
         return dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), fn, *args)
     out = None
     for obj in bsdfs:

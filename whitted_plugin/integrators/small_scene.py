@@ -68,7 +68,9 @@ class SmallScene:
         self.faces, self.corners = faces, corners
 
     def ray_intersect_preliminary(self, ray: mi.Ray3f, coherent=False, active=True) -> mi.PreliminaryIntersection3f:
-        """The nearest hit along ``ray`` (``coherent`` is ignored), as Embree reports it."""
+        """The nearest hit along ``ray`` (``coherent`` is ignored), as Embree reports it (from the ray
+        detached: no derivative graph is built for what is detached anyway)."""
+        ray = dr.detach(ray)
         n = dr.width(ray)
         pi = dr.zeros(mi.PreliminaryIntersection3f, n)
         pi.t = dr.full(mi.Float, dr.inf, n)
@@ -98,6 +100,7 @@ class SmallScene:
 
     def ray_test(self, ray: mi.Ray3f, active=True) -> mi.Bool:
         """Whether anything lies along ``ray`` within ``ray.maxt`` (as ``mi.Scene.ray_test``)."""
+        ray = dr.detach(ray)
         active = mi.Bool(active)
         blocked = mi.Bool(False)
         for sphere in self.spheres:

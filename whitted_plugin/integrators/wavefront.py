@@ -344,7 +344,8 @@ class Wavefront:
         bakes into its kernels (its ``literals()``; ``params.update()`` changes them without changing
         any array's layout, so a change records anew), the glossy rays' table of spawning BSDFs,
         the number of the scene's slim inputs (:meth:`_frozen_inputs`) and the addresses of mesh buffers
-        a recording cannot take as inputs (:attr:`foreign`, set per trace: :mod:`.foreign_memory`). The
+        a recording cannot take as inputs (:attr:`foreign`, set per trace: :mod:`.foreign_memory`), and
+        whether calls over the BSDFs are direct (:mod:`.direct_calls`). The
         Python values go in one string: Dr.Jit walks every value of the state on every call, a Python number costing
         microseconds (the classic scene's constants were 90 of them)."""
         glossy = self.lighting.glossy
@@ -354,7 +355,7 @@ class Wavefront:
                 a is not b for a, b in zip(held[0], literals, strict=True)):
             held = self._literals = (literals, repr(literals))
         return [f"level {level}, last {last}, inputs {getattr(lobes, 'serial', None)}, literals {held[1]}, "
-                f"foreign {self.foreign}",
+                f"foreign {self.foreign}, direct calls {direct_calls.enabled()}",
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,

@@ -11,7 +11,7 @@ import numpy as np
 from .. import settings
 from ..sampling import AdaptivePattern, FrameStats, pattern_for
 from ..untraversed import Holder, held
-from . import small_scene, visibility
+from . import direct_calls, small_scene, visibility
 from .adjoint import Replay, TraceArgs, TreeOp, attached
 from .film import aov_channel_names, aov_values
 from .frame import render_frame, widen
@@ -212,7 +212,7 @@ def define() -> type:
             seed = seed_value(seed)
             spp = int(spp) or sensor.sampler().sample_count()
             self.stats = FrameStats()
-            with dr.suspend_grad():
+            with dr.suspend_grad(), direct_calls.allowed():
                 def trace(rays, ids, on_depth):
                     return self.trace(scene, mi.Ray3f(rays), seed, ids, on_depth)
 
