@@ -15,6 +15,7 @@ import drjit as dr
 import mitsuba as mi
 
 from ..sampling.random import hash_2d
+from . import direct_calls
 from .glossy import GLOSSY, Glossy
 from .lobes import SEED, TRANSMISSION, SceneLobes
 
@@ -104,7 +105,7 @@ class Lighting:
         tables = lobes.tables
         if not self.classic or table.count == 0 or tables is None or tables.seed is False:
             return None
-        return dr.dispatch(dr.select(hit, bsdf, dr.zeros(mi.BSDFPtr)), _seed_colours, si, hit)
+        return direct_calls.dispatch(bsdf, lobes.bsdfs, _seed_colours, si, hit)
 
     def direct(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, si: mi.SurfaceInteraction3f,
                bsdf: mi.BSDFPtr, slot: mi.UInt32, seed: mi.UInt32, depth: mi.UInt32, active: mi.Bool,
@@ -143,9 +144,9 @@ class Lighting:
         seed_everywhere = tables is not None and tables.seed is True
         seed_somewhere = tables is None or tables.seed is not False
         if self.classic and seed_somewhere:
-            c_r = bsdf.eval_diffuse_reflectance(si, active) if c_r is None else c_r
+            c_r = direct_calls.diffuse_reflectance(bsdf, lobes.bsdfs, si, active) if c_r is None else c_r
             if seed_terms is None:
-                c_p, p = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _seed_attributes, si, active)
+                c_p, p = direct_calls.dispatch(bsdf, lobes.bsdfs, _seed_attributes, si, active)
             else:
                 c_p, p = seed_terms
             if tables is None:
@@ -160,7 +161,8 @@ class Lighting:
             ds, c_l = emitter.sample_direction(si, sample, active)
             c_l *= dr.square(inv)  # average over the light's strata
             wo = si.to_local(ds.d)
-            f = None if self.classic and seed_everywhere else bsdf.eval(ctx, si, wo, active)
+            f = None if self.classic and seed_everywhere else direct_calls.bsdf_eval(
+                bsdf, lobes.bsdfs, ctx, si, wo, active)
             if mis is not None:  # the glossy part, MIS-weighted against the glossy rays
                 f_g, p_g = bsdf.eval_pdf(ctx_glossy, si, wo, active & mis)
                 f_g = glossy.glossy_value(bsdf, f_g, si, wo, active & mis)  # principled: less its diffuse part
@@ -223,12 +225,12 @@ class Lighting:
         if not self.transmissive:
             vis = lobes.visibility
             if vis is not None and vis.shadow:  # shapes that cast no shadow are passed through
-                blocked, n = vis.occluded(scene, ray, active)
+                blocked, n = vis.occluded(lobes.intersector(scene), ray, active)
                 return dr.select(blocked, 0.0, mi.Color3f(1.0)), n
             if buffer is None or dr.grad_enabled(ray):
-                blocked = scene.ray_test(ray, active)
+                blocked = lobes.intersector(scene).ray_test(ray, active)
             else:
-                blocked = buffer.blocked(scene, si, ds, ray, k, active, eye)
+                blocked = buffer.blocked(lobes.intersector(scene), si, ds, ray, k, active, eye)
             return dr.select(blocked, 0.0, mi.Color3f(1.0)), mi.UInt32(dr.select(active, 1, 0))
         return self._transmittance(scene, lobes, ray, ds, active)
 
@@ -254,13 +256,14 @@ class Lighting:
         # carries its mask as an integer (Dr.Jit 1.5's LLVM backend miscompiles a mask in the state
         # that a reverse-mode loop stores: "defined with type '<16 x i8>' but expected '<16 x i1>'").
         tracked = dr.grad_enabled(ray)
+        tracer = lobes.intersector(scene)
 
         def cond(ray, T, rays, segment, active):
             return active != 0 if tracked else active
 
         def body(ray, T, rays, segment, active):
             active = active != 0 if tracked else active
-            si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
+            si = tracer.ray_intersect(ray, mi.RayFlags.All, False, active)
             rays += dr.select(active, 1, 0)
             hit = active & si.is_valid()
             bsdf = si.bsdf(ray)
@@ -279,7 +282,7 @@ class Lighting:
             ray = dr.select(active, si.spawn_ray_to(target), ray)
             return ray, T, rays, segment, dr.select(active, mi.UInt32(1), 0) if tracked else active
 
-        blocked = scene.ray_test(ray, active)
+        blocked = tracer.ray_test(ray, active)
         alive = dr.select(blocked, mi.UInt32(1), 0) if tracked else mi.Bool(blocked)
         _, T, rays, _, _ = dr.while_loop((ray, T, rays, segment, alive), cond, body,
                                          label="whitted_transmissive_shadow",

@@ -26,6 +26,7 @@ from typing import Any
 import drjit as dr
 import mitsuba as mi
 
+from . import direct_calls
 from .shape_ids import registry_id
 
 log = logging.getLogger("whitted_plugin")
@@ -130,10 +131,10 @@ def _own_samples(bsdf: mi.BSDF, ks: tuple, si, mode, types: int, active) -> list
     return out
 
 
-def _sample_components(bsdf, ks: tuple, si, mode, types: int, active) -> list[Lobe]:
+def _sample_components(bsdf, bsdfs: list, ks: tuple, si, mode, types: int, active) -> list[Lobe]:
     """:func:`_sample_component` for each of ``ks``, the same lobes, from one dispatch over the BSDFs
     (each samples only its own delta components) instead of one virtual call per component."""
-    samples = dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), _own_samples, ks, si, mode, types, active)
+    samples = direct_calls.dispatch(bsdf, bsdfs, _own_samples, ks, si, mode, types, active)
     return [Lobe(w, si.to_world(wo), active & (pdf > 0) & has_any(sampled, types)) for wo, pdf, sampled, w in samples]
 
 
@@ -217,6 +218,12 @@ class SceneLobes:
     visibility: Any = None  # the scene's per-ray visibility flags (a .visibility.Visibility), None: none
     tables: Surfaces | None = None  # per-BSDF answers (None: a scene without BSDFs; ask them)
     emitting: bool = True  # whether some shape of the scene emits (False: only the environment can be seen)
+    tracer: Any = None  # the scene's rays intersected without Embree (a .small_scene.SmallScene), None: by the scene
+
+    def intersector(self, scene: mi.Scene):
+        """What answers the tree's ray queries (``ray_intersect``, ``ray_intersect_preliminary``,
+        ``ray_test``): the small-scene tracer where the scene has one, else the scene itself."""
+        return scene if self.tracer is None else self.tracer
 
     def lobes(self, si, bsdf, mode, types, active) -> list[Lobe]:
         """The delta lobes (of ``types``) of each hit, one per child slot (invalid where a hit has fewer).
@@ -237,7 +244,7 @@ class SceneLobes:
         if tables is None:
             out = [_sample_component(bsdf, k, si, mode, types, plain) for k in self.components]
         else:
-            out = _sample_components(bsdf, self.components, si, mode, types, plain)
+            out = _sample_components(bsdf, self.bsdfs, self.components, si, mode, types, plain)
         for expansion in per_bsdf:
             for k, lobe in enumerate(expansion):
                 if k == len(out):

@@ -27,6 +27,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from . import direct_calls
 from .foreign_memory import ForeignKey
 from .lights import Lighting, LightTable
 from .lobes import DELTA, SceneLobes
@@ -330,7 +331,8 @@ class Wavefront:
             vis = lobes.visibility
             surfaces = lobes.tables
             slim_lobes = _slim(lobes, visibility=vis if vis is None else _slim(vis, table=vis.table),
-                               tables=surfaces if surfaces is None else _slim(surfaces, flags=surfaces.flags))
+                               tables=surfaces if surfaces is None else _slim(surfaces, flags=surfaces.flags),
+                               tracer=lobes.tracer)
             slim_lobes.serial = next(_INPUTS_SERIAL)
             self._inputs = (table, lobes, _slim(table, **arrays), slim_lobes)
         return self._inputs[2], self._inputs[3]
@@ -342,7 +344,8 @@ class Wavefront:
         bakes into its kernels (its ``literals()``; ``params.update()`` changes them without changing
         any array's layout, so a change records anew), the glossy rays' table of spawning BSDFs,
         the number of the scene's slim inputs (:meth:`_frozen_inputs`) and the addresses of mesh buffers
-        a recording cannot take as inputs (:attr:`foreign`, set per trace: :mod:`.foreign_memory`). The
+        a recording cannot take as inputs (:attr:`foreign`, set per trace: :mod:`.foreign_memory`), and
+        whether calls over the BSDFs are direct (:mod:`.direct_calls`). The
         Python values go in one string: Dr.Jit walks every value of the state on every call, a Python number costing
         microseconds (the classic scene's constants were 90 of them)."""
         glossy = self.lighting.glossy
@@ -352,7 +355,7 @@ class Wavefront:
                 a is not b for a, b in zip(held[0], literals, strict=True)):
             held = self._literals = (literals, repr(literals))
         return [f"level {level}, last {last}, inputs {getattr(lobes, 'serial', None)}, literals {held[1]}, "
-                f"foreign {self.foreign}",
+                f"foreign {self.foreign}, direct calls {direct_calls.enabled()}",
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
@@ -376,9 +379,9 @@ class Wavefront:
         ray_d = mi.Ray3f(queue.o, queue.d, maxt, time, wavelengths)
         skipped = 0
         if vis is not None and vis.skips:  # surfaces hidden from the ray's kind are passed through
-            si, skipped = vis.intersect(scene, ray_d, queue.kind, first)
+            si, skipped = vis.intersect(lobes.intersector(scene), ray_d, queue.kind, first)
         else:
-            si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
+            si = lobes.intersector(scene).ray_intersect(ray_d, mi.RayFlags.All, first)
         hit = si.is_valid()
         held = vis.held_out(si, queue.kind, hit) if vis is not None and vis.holdout else None
         env = scene.environment() is not None and not self.hide_emitters  # Mitsuba's alpha: the world is seen
@@ -399,7 +402,7 @@ class Wavefront:
         if colours is not None:
             c_r, seed_terms = colours
         elif self.has_ambient or self.lighting.classic or (first and "albedo" in self.aovs):
-            c_r = bsdf.eval_diffuse_reflectance(si, hit)
+            c_r = direct_calls.diffuse_reflectance(bsdf, lobes.bsdfs, si, hit)
         local, shadow_rays = self.lighting.direct(
             scene, table, lobes, si, bsdf, queue.slot, seed, depth, hit, c_r, queue, level, seed_terms)
         contrib += local
