@@ -53,14 +53,11 @@ def _zeros(a):
     return dr.zeros(type(a), dr.width(a))
 
 
-def dispatch(bsdf: mi.BSDFPtr, bsdfs: list, fn, *args):
-    """``dr.dispatch(dr.select(active, bsdf, null), fn, *args)``, ``active`` being the last of
-    ``args``: ``fn(b, *args)`` for each BSDF ``b`` on its lanes, zeros on the inactive ones.
-    ``bsdfs`` must hold every BSDF that ``bsdf`` points to (the scene's: :class:`.lobes.SceneLobes`);
-    outside :func:`allowed`, or with more than :data:`MAX_DIRECT` of them, this is ``dr.dispatch``."""
-    *rest, active = args
-    if not _allowed or not bsdfs or len(bsdfs) > MAX_DIRECT:
-        return dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), fn, *args)
+def _direct(bsdfs: list) -> bool:
+    return bool(_allowed and bsdfs and len(bsdfs) <= MAX_DIRECT)
+
+
+def _masked(bsdf: mi.BSDFPtr, bsdfs: list, fn, rest, active):
     out = None
     for obj in bsdfs:
         mine = active & (bsdf == mi.BSDFPtr(obj))
@@ -69,20 +66,29 @@ def dispatch(bsdf: mi.BSDFPtr, bsdfs: list, fn, *args):
     return out
 
 
-def _eval(bsdf: mi.BSDF, ctx, si, wo, active):
-    return bsdf.eval(ctx, si, wo, active)
-
-
-def _diffuse(bsdf: mi.BSDF, si, active):
-    return bsdf.eval_diffuse_reflectance(si, active)
+def dispatch(bsdf: mi.BSDFPtr, bsdfs: list, fn, *args):
+    """``dr.dispatch(dr.select(active, bsdf, null), fn, *args)``, ``active`` being the last of
+    ``args``: ``fn(b, *args)`` for each BSDF ``b`` on its lanes, zeros on the inactive ones.
+    ``bsdfs`` must hold every BSDF that ``bsdf`` points to (the scene's: :class:`.lobes.SceneLobes`);
+    outside :func:`allowed`, or with more than :data:`MAX_DIRECT` of them, this is ``dr.dispatch``."""
+    *rest, active = args
+    if not _direct(bsdfs):
+        return dr.dispatch(dr.select(active, bsdf, dr.zeros(mi.BSDFPtr)), fn, *args)
+    return _masked(bsdf, bsdfs, fn, rest, active)
 
 
 def bsdf_eval(bsdf: mi.BSDFPtr, bsdfs: list, ctx: mi.BSDFContext, si: mi.SurfaceInteraction3f, wo: mi.Vector3f,
               active: mi.Bool) -> mi.Color3f:
-    """``bsdf.eval(ctx, si, wo, active)`` through :func:`dispatch`."""
-    return dispatch(bsdf, bsdfs, _eval, ctx, si, wo, active)
+    """``bsdf.eval(ctx, si, wo, active)``, as direct calls where :func:`dispatch` makes them (else
+    Mitsuba's own virtual call on the pointers, which skips registry entries of released BSDFs: a
+    Python ``dr.dispatch`` is handed None for them)."""
+    if not _direct(bsdfs):
+        return bsdf.eval(ctx, si, wo, active)
+    return _masked(bsdf, bsdfs, lambda b, *a: b.eval(*a), (ctx, si, wo), active)
 
 
 def diffuse_reflectance(bsdf: mi.BSDFPtr, bsdfs: list, si: mi.SurfaceInteraction3f, active: mi.Bool) -> mi.Color3f:
-    """``bsdf.eval_diffuse_reflectance(si, active)`` through :func:`dispatch`."""
-    return dispatch(bsdf, bsdfs, _diffuse, si, active)
+    """``bsdf.eval_diffuse_reflectance(si, active)``, as :func:`bsdf_eval` calls it."""
+    if not _direct(bsdfs):
+        return bsdf.eval_diffuse_reflectance(si, active)
+    return _masked(bsdf, bsdfs, lambda b, *a: b.eval_diffuse_reflectance(*a), (si,), active)
