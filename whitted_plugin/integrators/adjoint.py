@@ -83,6 +83,21 @@ def _leaf_queue(Queue, queue, fields: tuple):
     return q
 
 
+def _stored(pi: mi.PreliminaryIntersection3f) -> tuple:
+    """A preliminary intersection's fields (plain arrays: what the primal sweep keeps of each depth)."""
+    return tuple(getattr(pi, k) for k in type(pi).DRJIT_STRUCT)
+
+
+def _prelim(fields: tuple | None) -> mi.PreliminaryIntersection3f | None:
+    """The preliminary intersection that :func:`_stored` kept (None stays None)."""
+    if fields is None:
+        return None
+    pi = mi.PreliminaryIntersection3f()
+    for k, v in zip(type(pi).DRJIT_STRUCT, fields, strict=True):
+        setattr(pi, k, v)
+    return pi
+
+
 class Replay:
     """Forward- and reverse-mode derivatives of a :class:`~.wavefront.Wavefront`'s trees."""
 
@@ -95,25 +110,35 @@ class Replay:
         self._unfrozen: set = set()  # the keys of the scene lobes whose adjoint step could not be recorded
         self._states: dict = {}  # the recordings' keys of this sweep, by (phase, last) (_state)
 
-    def _step(self, scene, table, lobes, ray, queue, depth: int, seed, last: bool):
-        """The primal's own per-depth step (:meth:`.wavefront.Wavefront.step`, not replayed), outputs
-        left lazy; returns each ray's contribution and the children."""
+    def _step(self, scene, table, lobes, ray, queue, hits, depth: int, seed, last: bool):
+        """The primal's own per-depth step (:meth:`.wavefront.Wavefront.step`, not replayed; ``hits``: the
+        queue's stored intersection or None), outputs left lazy; returns each ray's contribution and the
+        children."""
         wf = self.wavefront
         eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
         contrib, _, parts, _, _ = wf.step(scene, table, lobes, queue, seed, dr.opaque(mi.UInt32, depth), depth, last,
-                                          eye, index_table, evaluate=False)
+                                          eye, index_table, evaluate=False, prelim=_prelim(hits))
         return contrib, parts
 
-    def _children(self, scene, table, lobes, queue, seed, depth, level: int, eye, index_table) -> list:
-        """The children of one depth (:meth:`.wavefront.Wavefront.step`'s, before compaction): what the
-        primal sweep needs; the lighting is traced but never evaluated."""
-        return self.wavefront.step(scene, table, lobes, queue, seed, depth, level, False, eye, index_table,
-                                   evaluate=False)[2]
+    def _children(self, scene, table, lobes, queue, seed, depth, level: int, eye, index_table) -> tuple:
+        """The children of one depth (:meth:`.wavefront.Wavefront.step`'s, before compaction) and the
+        queue's preliminary intersection (:func:`_stored`; None where surfaces hidden from a ray's kind are
+        passed through, which :mod:`.visibility` intersects): what the primal sweep needs, the
+        intersection so that the reverse step rebuilds the surfaces instead of intersecting again; the
+        lighting is traced but never evaluated."""
+        hits, vis = None, lobes.visibility
+        if vis is None or not vis.skips:
+            maxt, time, wavelengths = eye if level == 0 else (dr.inf, 0.0, mi.Ray3f().wavelengths)  # (step's ray)
+            hits = scene.ray_intersect_preliminary(mi.Ray3f(queue.o, queue.d, maxt, time, wavelengths), level == 0)
+        parts = self.wavefront.step(scene, table, lobes, queue, seed, depth, level, False, eye, index_table,
+                                    evaluate=False, prelim=hits)[2]
+        return parts, None if hits is None else _stored(hits)
 
     def _levels(self, scene, table, lobes, ray, ids, seed):
-        """The primal sweep, without derivatives: per depth the queue, each ray's sample index and the
-        child links (recorded and replayed, :meth:`_frozen_fn`, where the forward's step may be)."""
+        """The primal sweep, without derivatives: per depth the queue, each ray's sample index, the
+        child links and the queue's intersection (:meth:`_children`; None at the last depth), recorded
+        and replayed (:meth:`_frozen_fn`) where the forward's step may be."""
         wf = self.wavefront
         wf.foreign = wf.foreign_key.of(scene.shapes())  # (the scene may have changed since the last trace)
         vis = lobes.visibility
@@ -131,14 +156,14 @@ class Replay:
         with dr.suspend_grad():
             for depth in range(wf.max_depth):
                 if depth + 1 == wf.max_depth:  # the last depth has no children
-                    levels.append((queue, root, []))
+                    levels.append((queue, root, [], None))
                     break
                 eye = (ray.maxt, ray.time, ray.wavelengths) if depth == 0 else None
-                parts = children(scene, *inputs, queue, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth), eye,
-                                 index_table)
-                dr.eval(parts)  # in one kernel (the compaction would evaluate each child's mask apart)
+                parts, hits = children(scene, *inputs, queue, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth),
+                                       eye, index_table)
+                dr.eval(parts, hits)  # in one kernel (the compaction would evaluate each child's mask apart)
                 child, links = _next_level(parts, Queue)
-                levels.append((queue, root, links))
+                levels.append((queue, root, links, hits))
                 if child is None:
                     break
                 nxt = dr.empty(mi.UInt32, dr.width(child))
@@ -146,14 +171,15 @@ class Replay:
                     dr.scatter(nxt, root, pos, live)
                 dr.eval(nxt, [pos for pos, _ in links])  # (the links in the scatters' kernel, not in one of their own)
                 queue, root = child, nxt
-        self.peak_lanes = sum(dr.width(q.o) for q, _, _ in levels)
+        self.peak_lanes = sum(dr.width(q.o) for q, *_ in levels)
         return Queue, levels
 
-    def _adjoint(self, scene, table, lobes, queue, root, dL, below, seed, depth, level: int, last: bool, eye,
+    def _adjoint(self, scene, table, lobes, queue, root, hits, dL, below, seed, depth, level: int, last: bool, eye,
                  index_table):
-        """One depth of the reverse sweep: re-run depth ``depth`` from its stored ``queue`` with its floats
-        as AD leaves, differentiate ``δL · contrib + Σ δqueue_{k+1} · children`` (``below``: the depth
-        below's adjoint and the child links, None at the deepest depth) and return ``δqueue`` of this
+        """One depth of the reverse sweep: re-run depth ``depth`` from its stored ``queue`` (and its
+        intersection ``hits``, or None) with its floats as AD leaves, differentiate ``δL · contrib + Σ
+        δqueue_{k+1} · children`` (``below``: the depth below's adjoint and the child links, None at the
+        deepest depth) and return ``δqueue`` of this
         depth (nothing at depth 0: the eye rays are not differentiated, and leaving their gradients out
         leaves out of the kernel the derivatives of the whole depth with respect to the rays). The scene
         parameters accumulate their share. A function of its arguments alone, so that it can be recorded
@@ -161,7 +187,7 @@ class Replay:
         with dr.resume_grad():
             q = _leaf_queue(type(queue), queue, self.fields)
             contrib, _, parts, _, _ = self.wavefront.step(scene, table, lobes, q, seed, depth, level, last, eye,
-                                                          index_table, evaluate=False)
+                                                          index_table, evaluate=False, prelim=_prelim(hits))
             objective = _dot(contrib, dr.gather(mi.Color3f, dL, root))
             if below is not None:
                 adjoint, links = below
@@ -201,7 +227,7 @@ class Replay:
                                             lambda *a: ref()._state(*a[:7], False), FROZEN_LIMIT)
             else:  # "run": (scene, table, lobes, run, dL, below, seed, eye, index_table)
                 def state(scene, table, lobes, run, dL, below, seed, *_):
-                    return [x for queue, _, depth, level, last, _ in run
+                    return [x for queue, _, _, depth, level, last, _ in run
                             for x in ref()._state(scene, table, lobes, queue, seed, depth, level, last)]
 
                 self._frozen[name] = freeze(lambda *a: _computed(ref()._adjoint_run(*a), a[3][-1][0].slot), state,
@@ -220,9 +246,9 @@ class Replay:
         frozen = self.can_freeze(table, ray) and lobes.key not in self._unfrozen
         inputs = wf._frozen_inputs(table, lobes) if frozen else (table, lobes)
 
-        def at(k: int) -> tuple:  # depth k's (queue, root, depth, phase, deepest, child links)
-            return (levels[k][0], levels[k][1], dr.opaque(mi.UInt32, k), wf.phase(k), k + 1 == len(levels),
-                    levels[k][2])
+        def at(k: int) -> tuple:  # depth k's (queue, root, intersection, depth, phase, deepest, child links)
+            return (levels[k][0], levels[k][1], levels[k][3], dr.opaque(mi.UInt32, k), wf.phase(k),
+                    k + 1 == len(levels), levels[k][2])
 
         with _local_reductions():  # (the parameters' adjoints are traced by each depth's step)
             below = None  # (δqueue, child links) of the depth below
@@ -236,9 +262,9 @@ class Replay:
                         run = tuple(at(k) for k in range(depth, top - 1, -1))
                         adjoint = self._frozen_fn("run")(scene, *inputs, run, dL, below, seed, eye, index_table)
                     else:
-                        queue, root, k, level, deepest, _ = at(depth)
-                        adjoint = self._adjoint(scene, *inputs, queue, root, dL, below, seed, k, level, deepest, eye,
-                                                index_table)
+                        queue, root, hits, k, level, deepest, _ = at(depth)
+                        adjoint = self._adjoint(scene, *inputs, queue, root, hits, dL, below, seed, k, level, deepest,
+                                                eye, index_table)
                 except RuntimeError as e:
                     if not frozen or "record" not in str(e):
                         raise
@@ -259,15 +285,15 @@ class Replay:
 
     def _adjoint_run(self, scene, table, lobes, run: tuple, dL, below, seed, eye, index_table):
         """Consecutive depths of the reverse sweep in one call, deepest first: :meth:`_adjoint` of each
-        of ``run``'s depths (queue, root, depth, phase, deepest, child links), each from the ``δqueue``
+        of ``run``'s depths (queue, root, intersection, depth, phase, deepest, child links), each from the ``δqueue``
         of the one before (the first from ``below``); returns the last's."""
         adjoint = None
-        for i, (queue, root, depth, level, last, links) in enumerate(run):
+        for i, (queue, root, hits, depth, level, last, links) in enumerate(run):
             if adjoint is not None:
                 adjoint = dict(zip(self.fields, adjoint, strict=True))
                 dr.eval(adjoint)
                 below = (adjoint, links)
-            adjoint = self._adjoint(scene, table, lobes, queue, root, dL, below, seed, depth, level, last,
+            adjoint = self._adjoint(scene, table, lobes, queue, root, hits, dL, below, seed, depth, level, last,
                                     eye if i + 1 == len(run) else None, index_table)
         return adjoint
 
@@ -278,7 +304,7 @@ class Replay:
         Queue, levels = self._levels(scene, table, lobes, ray, ids, seed)
         dL = dr.zeros(mi.Color3f, dr.width(ray))
         tangent = None  # the tangents of this depth's queue
-        for depth, (queue, root, links) in enumerate(levels):
+        for depth, (queue, root, links, hits) in enumerate(levels):
             deepest = depth + 1 == len(levels)
             # Evaluated calls and loops: Dr.Jit 1.5 cannot forward-propagate into a symbolic call or loop
             # through the BSDFs' own arrays (their parameters), which it captures from outside.
@@ -288,7 +314,7 @@ class Replay:
                 if tangent is not None:
                     for f in self.fields:
                         dr.set_grad(getattr(q, f), tangent[f])
-                contrib, parts = self._step(scene, table, lobes, ray, q, depth, seed, deepest)
+                contrib, parts = self._step(scene, table, lobes, ray, q, hits, depth, seed, deepest)
                 outputs = [contrib] + [getattr(child, f) for _, child in parts for f in self.fields]
                 dr.forward_to(*outputs, flags=dr.ADFlag.ClearInterior)  # keeps the parameters' tangents
                 dr.scatter_add(dL, dr.grad(contrib), root)

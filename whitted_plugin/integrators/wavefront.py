@@ -356,7 +356,8 @@ class Wavefront:
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
-             level: int, last: bool, eye=None, index_table: mi.Float | None = None, evaluate: bool = True):
+             level: int, last: bool, eye=None, index_table: mi.Float | None = None, evaluate: bool = True,
+             prelim: mi.PreliminaryIntersection3f | None = None):
         """One depth of the tree: intersect the live rays of ``queue``, shade them, spawn their children.
 
         ``depth``: the tree depth (an opaque ``UInt32``, which keys the random numbers); ``level``:
@@ -368,7 +369,8 @@ class Wavefront:
         share of each ray's sample that a holdout clears of alpha (None in scenes without holdouts).
         A function of its arguments alone, so that it can be recorded and replayed. ``evaluate``:
         evaluate the outputs before returning (the derivatives' replay leaves them lazy, to compute
-        only what it uses)."""
+        only what it uses). ``prelim``: the rays' preliminary intersection, found before (the derivatives'
+        replay stores it, :mod:`.adjoint`): the surface is rebuilt from it instead of intersected again."""
         first = level == 0
         vis = lobes.visibility  # per-ray visibility flags (None: the scene has none)
         # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
@@ -377,6 +379,8 @@ class Wavefront:
         skipped = 0
         if vis is not None and vis.skips:  # surfaces hidden from the ray's kind are passed through
             si, skipped = vis.intersect(scene, ray_d, queue.kind, first)
+        elif prelim is not None:  # (what scene.ray_intersect does after its preliminary intersection)
+            si = prelim.compute_surface_interaction(ray_d, mi.RayFlags.All)
         else:
             si = scene.ray_intersect(ray_d, mi.RayFlags.All, first)
         hit = si.is_valid()
