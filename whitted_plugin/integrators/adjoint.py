@@ -75,9 +75,9 @@ def _local_reductions():
 
 def _leaf_queue(Queue, queue, fields: tuple):
     """A copy of ``queue`` whose float fields are detached, ``fields`` of them fresh AD leaves (its ray kinds, if
-    any, kept)."""
-    q = Queue(dr.detach(queue.o), dr.detach(queue.d), dr.detach(queue.beta), queue.slot, dr.detach(queue.pdf),
-              dr.detach(queue.ref), queue.kind)
+    any, kept; a queue without the glossy fields gets their defaults)."""
+    pdf, ref = (None, None) if "pdf" not in Queue.DRJIT_STRUCT else (dr.detach(queue.pdf), dr.detach(queue.ref))
+    q = Queue(dr.detach(queue.o), dr.detach(queue.d), dr.detach(queue.beta), queue.slot, pdf, ref, queue.kind)
     for f in fields:
         dr.enable_grad(getattr(q, f))
     return q
@@ -133,6 +133,9 @@ class Replay:
             hits = scene.ray_intersect_preliminary(mi.Ray3f(queue.o, queue.d, maxt, time, wavelengths), level == 0)
         parts = self.wavefront.step(scene, table, lobes, queue, seed, depth, level, False, eye, index_table,
                                     evaluate=False, prelim=hits)[2]
+        Queue = type(queue)
+        if "pdf" not in Queue.DRJIT_STRUCT:  # (the children as the queue's type: without the glossy fields)
+            parts = [(live, Queue(c.o, c.d, c.beta, c.slot, kind=c.kind)) for live, c in parts]
         return parts, None if hits is None else _stored(hits)
 
     def _levels(self, scene, table, lobes, ray, ids, seed):
@@ -142,7 +145,8 @@ class Replay:
         wf = self.wavefront
         wf.foreign = wf.foreign_key.of(scene.shapes())  # (the scene may have changed since the last trace)
         vis = lobes.visibility
-        Queue = _queue_type(mi.variant(), vis is not None and vis.kinds)
+        # Without glossy rays the queues leave out the glossy pdf and parent position (never read then).
+        Queue = _queue_type(mi.variant(), vis is not None and vis.kinds, "pdf" in self.fields)
         n = dr.width(ray)
         slot = dr.arange(mi.UInt32, n) if ids is None else mi.UInt32(ids)
         queue = Queue(ray.o, ray.d, dr.full(mi.Color3f, 1.0, n), slot)

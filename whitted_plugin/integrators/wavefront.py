@@ -77,15 +77,24 @@ class _Queue:
         self.pdf, self.ref, self.kind = pdf, ref, kind
 
 
-@functools.cache
-def _queue_type(variant: str, kinds: bool = False) -> type:
+def _queue_type(variant: str, kinds: bool = False, glossy: bool = True) -> type:
     """The queue struct with the array types of ``variant`` (Dr.Jit needs them spelled out), with
-    each ray's kind where ``kinds``."""
-    fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32, "pdf": mi.Float,
-              "ref": mi.Point3f}
+    each ray's kind where ``kinds``; without ``glossy`` its glossy pdf and parent position are no
+    fields (the derivatives' replay, :mod:`.adjoint`, stores such queues where no ray is glossy:
+    the two are then the defaults, never read). One class per layout, however it is asked for."""
+    return _queue_struct(variant, bool(kinds), bool(glossy))
+
+
+@functools.cache
+def _queue_struct(variant: str, kinds: bool, glossy: bool) -> type:
+    """:func:`_queue_type`'s classes."""
+    fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32}
+    if glossy:
+        fields.update(pdf=mi.Float, ref=mi.Point3f)
     if kinds:
         fields["kind"] = mi.UInt32
-    return type(f"Queue_{variant}{'_kinds' if kinds else ''}", (_Queue,), {"DRJIT_STRUCT": fields})
+    name = f"Queue_{variant}{'_kinds' if kinds else ''}{'' if glossy else '_delta'}"
+    return type(name, (_Queue,), {"DRJIT_STRUCT": fields})
 
 
 @dataclass
