@@ -335,3 +335,36 @@ def test_the_reverse_sweep_reduces_parameter_adjoints_inside_its_kernels():
     assert all(np.all(np.array(dr.grad(params[key])) != 0) for key in keys)
     assert not [e for e in launches if e["type"] == dr.KernelType.BlockReduce and e["size"] <= 1]
     assert dr.expand_threshold() == threshold
+
+
+def test_a_stored_preliminary_intersection_rebuilds_the_surfaces_and_their_ray_derivatives_bit_for_bit():
+    # The primal sweep keeps each depth's preliminary intersection and the reverse step rebuilds the surfaces
+    # from it instead of intersecting again: what Mitsuba's ray_intersect gives, values and derivatives with
+    # respect to the ray (the hit point sliding along it), on a sphere, a rectangle, a mesh and misses.
+    from whitted_plugin.integrators.adjoint import _prelim, _stored
+
+    sc = mi.load_dict({"type": "scene",
+                       "ball": {"type": "sphere", "center": [-0.8, 0.2, 0.5], "radius": 0.6},
+                       "wall": {"type": "rectangle", "to_world": T().translate([0, 0, 2]).scale(2)},
+                       "box": {"type": "cube", "to_world": T().translate([0.9, -0.3, 0.2]).rotate([1, 1, 0], 30)
+                               .scale(0.4)}})
+    u, v = dr.meshgrid(dr.linspace(mi.Float, -1.2, 1.2, 24), dr.linspace(mi.Float, -1.2, 1.2, 24))
+
+    def surfaces(rebuilt: bool):
+        o, d = mi.Point3f(0.1, 0.05, -3), mi.Vector3f(u, v, 3)
+        dr.enable_grad(o, d)
+        ray = mi.Ray3f(o, d)
+        if rebuilt:
+            stored = _stored(sc.ray_intersect_preliminary(dr.detach(ray), False))
+            dr.eval(stored)
+            si = _prelim(stored).compute_surface_interaction(ray, mi.RayFlags.All)
+        else:
+            si = sc.ray_intersect(ray, mi.RayFlags.All, False)
+        values = [si.t, si.p, si.n, si.sh_frame.n, si.uv, si.wi, si.dp_du, mi.Float(si.is_valid())]
+        dr.backward(dr.sum(dr.select(si.is_valid(), dr.sum(si.p) + dr.sum(si.sh_frame.n) + si.uv.x, 0.0)))
+        return [np.array(x) for x in values] + [np.array(dr.grad(o)), np.array(dr.grad(d))]
+
+    reference, rebuilt = surfaces(False), surfaces(True)
+    assert 0 < reference[-3].sum() < reference[-3].size  # hits and misses
+    for a, b in zip(reference, rebuilt, strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
