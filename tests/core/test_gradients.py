@@ -368,3 +368,24 @@ def test_a_stored_preliminary_intersection_rebuilds_the_surfaces_and_their_ray_d
     assert 0 < reference[-3].sum() < reference[-3].size  # hits and misses
     for a, b in zip(reference, rebuilt, strict=True):
         assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_a_scene_without_shapes_gives_the_sky_radiance_gradient_of_the_pixel_count_in_both_modes():
+    # No shape: every ray escapes, and the intersections the primal sweep keeps are Dr.Jit literals (once
+    # a recording's output that failed to record). Each pixel sees the sky's radiance once: d sum / d L = W * H.
+    sc = mi.load_dict({"type": "scene", "integrator": {"type": "whitted", "max_depth": 4},
+                       "sensor": {"type": "perspective", "film": {"type": "hdrfilm", "width": 8, "height": 6,
+                                                                  "rfilter": {"type": "box"}}},
+                       "sky": {"type": "constant", "radiance": {"type": "rgb", "value": [0.2, 0.3, 0.4]}}})
+    params = mi.traverse(sc)
+    key = "sky.radiance.value"
+    dr.enable_grad(params[key])
+    params.update()
+    for step in range(3):  # (the third replays the recordings)
+        image = mi.render(sc, params, seed=step, seed_grad=step + 5)
+        dr.backward(dr.sum(image, axis=None))
+        assert np.allclose(np.array(dr.grad(params[key])), 48.0, rtol=1e-6)
+        dr.clear_grad(params[key])
+    dr.set_grad(params[key], mi.Color3f(1.0, 0.0, 0.0))
+    tangent = np.array(sc.integrator().render_forward(sc, params, seed=3))
+    assert np.allclose(tangent[..., 0], 1.0) and np.allclose(tangent[..., 1:3], 0.0)

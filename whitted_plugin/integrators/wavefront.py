@@ -200,6 +200,8 @@ def _computed(tree, key: mi.UInt32):
             return v
         if dr.is_mask_v(v):
             return dr.select(zero == 0, v, ~v)
+        if isinstance(v, (mi.ShapePtr, mi.BSDFPtr, mi.EmitterPtr)):  # (through the registry ids they hold)
+            return dr.reinterpret_array(type(v), dr.reinterpret_array(mi.UInt32, v) + zero)
         return v + type(v)(zero)
 
     return fix(tree)
