@@ -166,14 +166,10 @@ class Replay:
                 parts, hits = children(scene, *inputs, queue, seed, dr.opaque(mi.UInt32, depth), wf.phase(depth),
                                        eye, index_table)
                 dr.eval(parts, hits)  # in one kernel (the compaction would evaluate each child's mask apart)
-                child, links = _next_level(parts, Queue)
+                child, links, nxt = _next_level(parts, Queue, root)  # (the roots and links in its kernels)
                 levels.append((queue, root, links, hits))
                 if child is None:
                     break
-                nxt = dr.empty(mi.UInt32, dr.width(child))
-                for pos, live in links:
-                    dr.scatter(nxt, root, pos, live)
-                dr.eval(nxt, [pos for pos, _ in links])  # (the links in the scatters' kernel, not in one of their own)
                 queue, root = child, nxt
         self.peak_lanes = sum(dr.width(q.o) for q, *_ in levels)
         return Queue, levels

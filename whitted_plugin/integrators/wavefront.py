@@ -107,14 +107,16 @@ class _Level:
     clear: mi.Float | None = None  # each ray's own share of the sample that sees a hole (holdout scenes)
 
 
-def _next_level(parts, Queue):
+def _next_level(parts, Queue, carried=None):
     """Concatenate the children of all kinds into the next queue, and link parents to them.
 
     One exclusive scan over the live masks of every kind, side by side, gives each live child its
     place (the kinds in order, each kind's rays in lane order, as compressing each would); one read
-    of the total sizes the queue, and one kernel scatters every kind into it."""
+    of the total sizes the queue, and one kernel scatters every kind into it. ``carried``: a per-parent
+    ``UInt32`` that each child takes along (the derivatives' replay: each ray's eye ray); then the links
+    are evaluated in the scatters' kernels and the children's values come third."""
     if not parts:
-        return None, []
+        return (None, []) if carried is None else (None, [], None)
     n = dr.width(parts[0][0])
     live = dr.concat([mi.UInt32(m) for m, _ in parts])
     place = dr.prefix_sum(live)
@@ -123,12 +125,18 @@ def _next_level(parts, Queue):
     lane = dr.arange(mi.UInt32, n)
     links = [(dr.gather(mi.UInt32, place, lane + k * n), m) for k, (m, _) in enumerate(parts)]
     if total == 0:
-        return None, links
+        return (None, links) if carried is None else (None, links, None)
     queue = dr.empty(Queue, total)  # every element is written below
+    taken = None if carried is None else dr.empty(mi.UInt32, total)
     for (pos, m), (_, child) in zip(links, parts, strict=True):
         dr.scatter(queue, child, pos, m)
-    dr.eval(queue)  # evaluate before the next kernel reads it (scatters leave it dirty)
-    return queue, links
+        if taken is not None:
+            dr.scatter(taken, carried, pos, m)
+    if carried is None:
+        dr.eval(queue)  # evaluate before the next kernel reads it (scatters leave it dirty)
+        return queue, links
+    dr.eval(queue, taken, [pos for pos, _ in links])
+    return queue, links, taken
 
 
 @functools.cache
