@@ -179,11 +179,10 @@ class Replay:
         """One depth of the reverse sweep: re-run depth ``depth`` from its stored ``queue`` (and its
         intersection ``hits``, or None) with its floats as AD leaves, differentiate ``δL · contrib + Σ
         δqueue_{k+1} · children`` (``below``: the depth below's adjoint and the child links, None at the
-        deepest depth) and return ``δqueue`` of this
-        depth (nothing at depth 0: the eye rays are not differentiated, and leaving their gradients out
-        leaves out of the kernel the derivatives of the whole depth with respect to the rays). The scene
-        parameters accumulate their share. A function of its arguments alone, so that it can be recorded
-        and replayed (:meth:`_frozen_fn`)."""
+        deepest depth) and return ``δqueue`` of this depth (nothing at depth 0: the eye rays are not
+        differentiated, and leaving their gradients out leaves out of the kernel the derivatives of the
+        whole depth with respect to the rays). The scene parameters accumulate their share. A function
+        of its arguments alone, so that it can be recorded and replayed (:meth:`_frozen_fn`)."""
         with dr.resume_grad():
             q = _leaf_queue(type(queue), queue, self.fields)
             contrib, _, parts, _, _ = self.wavefront.step(scene, table, lobes, q, seed, depth, level, last, eye,
@@ -285,8 +284,8 @@ class Replay:
 
     def _adjoint_run(self, scene, table, lobes, run: tuple, dL, below, seed, eye, index_table):
         """Consecutive depths of the reverse sweep in one call, deepest first: :meth:`_adjoint` of each
-        of ``run``'s depths (queue, root, intersection, depth, phase, deepest, child links), each from the ``δqueue``
-        of the one before (the first from ``below``); returns the last's."""
+        of ``run``'s depths (queue, root, intersection, depth, phase, deepest, child links), each from
+        the ``δqueue`` of the one before (the first from ``below``); returns the last's."""
         adjoint = None
         for i, (queue, root, hits, depth, level, last, links) in enumerate(run):
             if adjoint is not None:
