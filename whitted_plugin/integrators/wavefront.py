@@ -78,15 +78,24 @@ class _Queue:
         self.pdf, self.ref, self.kind = pdf, ref, kind
 
 
-@functools.cache
-def _queue_type(variant: str, kinds: bool = False) -> type:
+def _queue_type(variant: str, kinds: bool = False, glossy: bool = True) -> type:
     """The queue struct with the array types of ``variant`` (Dr.Jit needs them spelled out), with
-    each ray's kind where ``kinds``."""
-    fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32, "pdf": mi.Float,
-              "ref": mi.Point3f}
+    each ray's kind where ``kinds``; without ``glossy`` its glossy pdf and parent position are no
+    fields (the derivatives' replay, :mod:`.adjoint`, stores such queues where no ray is glossy:
+    the two are then the defaults, never read). One class per layout, however it is asked for."""
+    return _queue_struct(variant, bool(kinds), bool(glossy))
+
+
+@functools.cache
+def _queue_struct(variant: str, kinds: bool, glossy: bool) -> type:
+    """:func:`_queue_type`'s classes."""
+    fields = {"o": mi.Point3f, "d": mi.Vector3f, "beta": mi.Color3f, "slot": mi.UInt32}
+    if glossy:
+        fields.update(pdf=mi.Float, ref=mi.Point3f)
     if kinds:
         fields["kind"] = mi.UInt32
-    return type(f"Queue_{variant}{'_kinds' if kinds else ''}", (_Queue,), {"DRJIT_STRUCT": fields})
+    name = f"Queue_{variant}{'_kinds' if kinds else ''}{'' if glossy else '_delta'}"
+    return type(name, (_Queue,), {"DRJIT_STRUCT": fields})
 
 
 @dataclass
@@ -99,14 +108,16 @@ class _Level:
     clear: mi.Float | None = None  # each ray's own share of the sample that sees a hole (holdout scenes)
 
 
-def _next_level(parts, Queue):
+def _next_level(parts, Queue, carried=None):
     """Concatenate the children of all kinds into the next queue, and link parents to them.
 
     One exclusive scan over the live masks of every kind, side by side, gives each live child its
     place (the kinds in order, each kind's rays in lane order, as compressing each would); one read
-    of the total sizes the queue, and one kernel scatters every kind into it."""
+    of the total sizes the queue, and one kernel scatters every kind into it. ``carried``: a per-parent
+    ``UInt32`` that each child takes along (the derivatives' replay: each ray's eye ray); then the links
+    are evaluated in the scatters' kernels and the children's values come third."""
     if not parts:
-        return None, []
+        return (None, []) if carried is None else (None, [], None)
     n = dr.width(parts[0][0])
     live = dr.concat([mi.UInt32(m) for m, _ in parts])
     place = dr.prefix_sum(live)
@@ -115,12 +126,18 @@ def _next_level(parts, Queue):
     lane = dr.arange(mi.UInt32, n)
     links = [(dr.gather(mi.UInt32, place, lane + k * n), m) for k, (m, _) in enumerate(parts)]
     if total == 0:
-        return None, links
+        return (None, links) if carried is None else (None, links, None)
     queue = dr.empty(Queue, total)  # every element is written below
+    taken = None if carried is None else dr.empty(mi.UInt32, total)
     for (pos, m), (_, child) in zip(links, parts, strict=True):
         dr.scatter(queue, child, pos, m)
-    dr.eval(queue)  # evaluate before the next kernel reads it (scatters leave it dirty)
-    return queue, links
+        if taken is not None:
+            dr.scatter(taken, carried, pos, m)
+    if carried is None:
+        dr.eval(queue)  # evaluate before the next kernel reads it (scatters leave it dirty)
+        return queue, links
+    dr.eval(queue, taken, [pos for pos, _ in links])
+    return queue, links, taken
 
 
 @functools.cache
@@ -192,6 +209,8 @@ def _computed(tree, key: mi.UInt32):
             return v
         if dr.is_mask_v(v):
             return dr.select(zero == 0, v, ~v)
+        if isinstance(v, (mi.ShapePtr, mi.BSDFPtr, mi.EmitterPtr)):  # (through the registry ids they hold)
+            return dr.reinterpret_array(type(v), dr.reinterpret_array(mi.UInt32, v) + zero)
         return v + type(v)(zero)
 
     return fix(tree)
@@ -359,7 +378,8 @@ class Wavefront:
                 None if glossy is None else glossy._allowed(lobes.bsdfs)]
 
     def step(self, scene: mi.Scene, table: LightTable, lobes: SceneLobes, queue, seed: mi.UInt32, depth: mi.UInt32,
-             level: int, last: bool, eye=None, index_table: mi.Float | None = None, evaluate: bool = True):
+             level: int, last: bool, eye=None, index_table: mi.Float | None = None, evaluate: bool = True,
+             prelim: mi.PreliminaryIntersection3f | None = None):
         """One depth of the tree: intersect the live rays of ``queue``, shade them, spawn their children.
 
         ``depth``: the tree depth (an opaque ``UInt32``, which keys the random numbers); ``level``:
@@ -371,7 +391,8 @@ class Wavefront:
         share of each ray's sample that a holdout clears of alpha (None in scenes without holdouts).
         A function of its arguments alone, so that it can be recorded and replayed. ``evaluate``:
         evaluate the outputs before returning (the derivatives' replay leaves them lazy, to compute
-        only what it uses)."""
+        only what it uses). ``prelim``: the rays' preliminary intersection, found before (the derivatives'
+        replay stores it, :mod:`.adjoint`): the surface is rebuilt from it instead of intersected again."""
         first = level == 0
         vis = lobes.visibility  # per-ray visibility flags (None: the scene has none)
         # Eye rays keep the camera's far clip (their maxt); mirror, refracted and pass-through rays have none.
@@ -380,6 +401,8 @@ class Wavefront:
         skipped = 0
         if vis is not None and vis.skips:  # surfaces hidden from the ray's kind are passed through
             si, skipped = vis.intersect(lobes.intersector(scene), ray_d, queue.kind, first)
+        elif prelim is not None:  # (what scene.ray_intersect does after its preliminary intersection)
+            si = prelim.compute_surface_interaction(ray_d, mi.RayFlags.All)
         else:
             si = lobes.intersector(scene).ray_intersect(ray_d, mi.RayFlags.All, first)
         hit = si.is_valid()
