@@ -34,6 +34,7 @@ import weakref
 import drjit as dr
 import mitsuba as mi
 
+from . import direct_calls
 from .lights import INLINE_LIGHTS, LightTable
 from .wavefront import FROZEN_LIMIT, Wavefront, _computed, _next_level, _queue_type, freeze
 
@@ -160,7 +161,7 @@ class Replay:
         if self.freeze and wf.can_freeze(table, ray) and lobes.key not in wf._unfrozen:
             children, inputs = self._frozen_fn("children"), wf._frozen_inputs(table, lobes)
         index_table = wf._shape_table(scene) if "shape_index" in wf.aovs else None
-        with dr.suspend_grad():
+        with dr.suspend_grad(), direct_calls.allowed():  # (no derivatives here: direct calls pay)
             for depth in range(wf.max_depth):
                 if depth + 1 == wf.max_depth:  # the last depth has no children
                     levels.append((queue, root, [], None))
