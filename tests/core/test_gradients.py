@@ -389,3 +389,12 @@ def test_a_scene_without_shapes_gives_the_sky_radiance_gradient_of_the_pixel_cou
     dr.set_grad(params[key], mi.Color3f(1.0, 0.0, 0.0))
     tangent = np.array(sc.integrator().render_forward(sc, params, seed=3))
     assert np.allclose(tangent[..., 0], 1.0) and np.allclose(tangent[..., 1:3], 0.0)
+
+
+def test_shapes_hidden_from_reflection_and_shadow_rays_match_finite_differences():
+    # Reflection rays pass through the glass and shadow rays through the mirror (Cycles' ray visibility):
+    # the index still bends the refracted rays, which the mirror sends on through the hidden glass.
+    integrator = {"type": "whitted", "max_depth": 6, "hide_reflection": "glass", "hide_shadow": "mirror"}
+    sc = scene({"wall": WALL, "glass": GLASS, "mirror": MIRROR, "light": LIGHT}, integrator)
+    assert sc.integrator().scene_lobes(sc).visibility.skips
+    check(sc, "glass.bsdf.eta", mi.Float(1.0), 1e-3, 5e-3)

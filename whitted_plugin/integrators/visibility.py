@@ -89,7 +89,10 @@ class Visibility:
         beyond the first). The interaction's ``t`` is measured from ``ray.o``; the camera's far clip
         (``ray.maxt``) still applies to the whole ray. ``tracer``: the scene, or what answers its ray
         queries (:meth:`.lobes.SceneLobes.intersector`)."""
-        d, time, wl = ray.d, ray.time, ray.wavelengths
+        # The skips are a visibility decision, not differentiated (as which surface a ray hits is not):
+        # the loop runs on the detached ray (an AD loop would need a bound and store its whole state), and
+        # the origin it finds moves with the ray as the point the same distance along it would.
+        d, time, wl = dr.detach(ray.d), ray.time, ray.wavelengths
 
         def cond(o, maxt, t, n, active):
             return active
@@ -106,16 +109,21 @@ class Visibility:
             n += dr.select(skip, 1, 0)
             return o, maxt, t, n, skip & (n < MAX_SKIPS)
 
-        o, maxt, t, n, _ = dr.while_loop((mi.Point3f(ray.o), mi.Float(ray.maxt), dr.zeros(mi.Float, dr.width(d)),
-                                          dr.zeros(mi.UInt32, dr.width(d)), dr.full(mi.Bool, True, dr.width(d))),
+        o, maxt, t, n, _ = dr.while_loop((mi.Point3f(dr.detach(ray.o)), mi.Float(dr.detach(ray.maxt)),
+                                          dr.zeros(mi.Float, dr.width(d)), dr.zeros(mi.UInt32, dr.width(d)),
+                                          dr.full(mi.Bool, True, dr.width(d))),
                                          cond, body, label="whitted_visibility_skip")
-        si = tracer.ray_intersect(mi.Ray3f(o, d, maxt, time, wl), mi.RayFlags.All, coherent)
+        if dr.grad_enabled(ray):
+            along = dr.dot(o - dr.detach(ray.o), d) / dr.squared_norm(d)
+            o = dr.replace_grad(o, ray.o + ray.d * along)
+        si = tracer.ray_intersect(mi.Ray3f(o, ray.d, maxt, time, wl), mi.RayFlags.All, coherent)
         si.t = dr.select(si.is_valid(), si.t + t, si.t)
         return si, n + dr.select(n > 0, 1, 0)  # each skip cost a preliminary test; the last trace re-traces
 
     def occluded(self, tracer, ray: mi.Ray3f, active) -> tuple[mi.Bool, mi.UInt32]:
         """Whether a shadow ray (``si.spawn_ray_to``) is blocked by a surface that casts shadows, and rays
         cast (``tracer``: as for :meth:`intersect`)."""
+        ray = dr.detach(ray)  # (a mask: nothing to differentiate, and an AD loop would need a bound)
         target = ray.o + ray.d  # spawn_ray_to's direction spans the segment
 
         def cond(ray, blocked, n, active):
