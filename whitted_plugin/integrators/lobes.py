@@ -167,9 +167,17 @@ class Surfaces:
 
     flags: mi.UInt32
     seed: bool | None
+    few: list | None = None  # (BSDF, its flags entry) where the scene has at most direct_calls.MAX_DIRECT
 
     def at(self, bsdf: mi.BSDFPtr, active) -> mi.UInt32:
-        """The flags entry of each lane's BSDF (0 where ``active`` is false or there is none)."""
+        """The flags entry of each lane's BSDF (0 where ``active`` is false or there is none): with few
+        BSDFs chosen among their constants by the pointer (no gather: the classic tree kernel 0.96-0.98x
+        at 1024^2 4 spp), else gathered by its registry id."""
+        if self.few is not None:
+            out = mi.UInt32(0)
+            for obj, value in self.few:
+                out = dr.select(active & (bsdf == mi.BSDFPtr(obj)), value, out)
+            return out
         rid = dr.reinterpret_array(mi.UInt32, bsdf)
         return dr.gather(mi.UInt32, self.flags, rid, active & (rid < dr.width(self.flags)))
 
@@ -195,7 +203,10 @@ def build_surfaces(bsdfs: list) -> Surfaces | None:
         seeds.append(seed)
         flags[rid] = int(bsdf.flags()) | (SEED if seed else 0)
     seed = True if all(seeds) else False if not any(seeds) else None
-    return Surfaces(mi.UInt32(flags), seed)
+    few = None
+    if len(bsdfs) <= direct_calls.MAX_DIRECT:
+        few = [(b, flags[rid]) for rid, b in zip(ids, bsdfs, strict=True)]
+    return Surfaces(mi.UInt32(flags), seed, few)
 
 
 @dataclass
