@@ -112,18 +112,35 @@ class BandedPattern(Pattern):
                                   time)
             if box:
                 # One value per pixel (its samples are consecutive lanes): no atomics, a fixed sum order.
-                film.put_rows(band.y0, band.y1, [dr.block_sum(v, spp_px) / spp_px
-                                                 for v in film.sample_values(L, result)])
-                # So are the ray counts: stored, not added atomically (at 512^2 the atomic add took ~5 ms).
+                # The ray counts are stored so too (at 512^2 their atomic add took ~5 ms).
+                sums = _pixel_sums([*film.sample_values(L, result), result.rays], spp_px)
+                film.put_rows(band.y0, band.y1, [v / spp_px for v in sums[:-1]])
                 pixel = samples.pixel if spp_px == 1 else dr.gather(
                     mi.UInt32, samples.pixel, dr.arange(mi.UInt32, dr.width(samples.pixel) // spp_px) * spp_px)
-                film.put_rays(result.rays if spp_px == 1 else dr.block_sum(result.rays, spp_px), pixel)
+                film.put_rays(sums[-1], pixel)
             else:
                 film.splat(samples.pos, film.sample_values(L, result))
                 film.add_rays(result.rays, samples.pixel, samples.inside)
             film.evaluate()
             del samples, result, L, sampler
             job.end_pass(i, len(bands), lanes)
+
+
+def _pixel_sums(values: list, n: int) -> list:
+    """Each pixel's sum of its ``n`` consecutive samples, of every array of ``values``, left lazy: added
+    up in the kernels that store them. (``dr.block_sum`` made one reduction kernel per channel, 3.5 ms
+    each at 1024^2 4 spp; evaluated on their own, the sums' gathers before the kernel's non-temporal
+    stores took 17-19 ms.)"""
+    if n == 1:
+        return values
+    first = dr.arange(mi.UInt32, dr.width(values[0]) // n) * n
+    out = []
+    for v in values:
+        total = dr.gather(type(v), v, first)
+        for k in range(1, n):
+            total += dr.gather(type(v), v, first + k)
+        out.append(total)
+    return out
 
 
 class SamplerPattern(BandedPattern):
