@@ -24,10 +24,12 @@ _allowed = 0  # how many allowed() blocks are open
 
 @contextlib.contextmanager
 def allowed():
-    """Where direct calls are made: inside this block (the integrator's ``render()``, which traces no
-    derivatives). Under AD each direct call adds every callee's graph over all lanes: the classic
-    scene's backward took 2-3x as long, so the derivatives' replay keeps the virtual calls. Either
-    way the values are the same; the choice keys the recorded steps (:func:`enabled`)."""
+    """Where direct calls are made: inside this block (the integrator's ``render()`` and the
+    derivatives' primal sweep, which trace no derivatives). Under AD each direct call adds every
+    callee's graph over all lanes: the classic scene's backward took 2-3x as long, so the reverse and
+    forward-mode steps keep the virtual calls. Either way the values are the same; the choice keys the
+    recorded steps (:func:`enabled`). (A process-wide count: a block open in another thread only
+    changes which of the two equal forms a step takes.)"""
     global _allowed
     _allowed += 1
     try:
