@@ -85,7 +85,8 @@ def test_only_scenes_of_few_spheres_and_triangles_are_traced_without_embree():
     group = scene(g={"type": "shapegroup", "s": {"type": "sphere"}},
                   i={"type": "instance", "shape": {"type": "ref", "id": "g"}})
     assert small_scene.build(group) is None
-    assert classic_scene((8, 8)).integrator().scene_lobes(classic_scene((8, 8))).tracer is not None
+    classic = classic_scene((8, 8))
+    assert classic.integrator().scene_lobes(classic).tracer is not None
 
 
 def moved_scene(dy: float, dx: float, small: bool) -> mi.Scene:

@@ -223,14 +223,14 @@ class Lighting:
         rays' hits) where given, the same answer found through its cached occluder first."""
         ray = si.spawn_ray_to(ds.p)
         if not self.transmissive:
-            vis = lobes.visibility
+            vis, tracer = lobes.visibility, lobes.intersector(scene)
             if vis is not None and vis.shadow:  # shapes that cast no shadow are passed through
-                blocked, n = vis.occluded(lobes.intersector(scene), ray, active)
+                blocked, n = vis.occluded(tracer, ray, active)
                 return dr.select(blocked, 0.0, mi.Color3f(1.0)), n
             if buffer is None or dr.grad_enabled(ray):
-                blocked = lobes.intersector(scene).ray_test(ray, active)
+                blocked = tracer.ray_test(ray, active)
             else:
-                blocked = buffer.blocked(lobes.intersector(scene), si, ds, ray, k, active, eye)
+                blocked = buffer.blocked(tracer, si, ds, ray, k, active, eye)
             return dr.select(blocked, 0.0, mi.Color3f(1.0)), mi.UInt32(dr.select(active, 1, 0))
         return self._transmittance(scene, lobes, ray, ds, active)
 

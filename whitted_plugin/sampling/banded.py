@@ -113,11 +113,10 @@ class BandedPattern(Pattern):
             if box:
                 # One value per pixel (its samples are consecutive lanes): no atomics, a fixed sum order.
                 # The ray counts are stored so too (at 512^2 their atomic add took ~5 ms).
-                sums = _pixel_sums([*film.sample_values(L, result), result.rays], spp_px)
+                first = dr.arange(mi.UInt32, dr.width(samples.pixel) // spp_px) * spp_px  # each pixel's first lane
+                sums = _pixel_sums([*film.sample_values(L, result), result.rays], first, spp_px)
                 film.put_rows(band.y0, band.y1, [v / spp_px for v in sums[:-1]])
-                pixel = samples.pixel if spp_px == 1 else dr.gather(
-                    mi.UInt32, samples.pixel, dr.arange(mi.UInt32, dr.width(samples.pixel) // spp_px) * spp_px)
-                film.put_rays(sums[-1], pixel)
+                film.put_rays(sums[-1], samples.pixel if spp_px == 1 else dr.gather(mi.UInt32, samples.pixel, first))
             else:
                 film.splat(samples.pos, film.sample_values(L, result))
                 film.add_rays(result.rays, samples.pixel, samples.inside)
@@ -126,14 +125,13 @@ class BandedPattern(Pattern):
             job.end_pass(i, len(bands), lanes)
 
 
-def _pixel_sums(values: list, n: int) -> list:
-    """Each pixel's sum of its ``n`` consecutive samples, of every array of ``values``, left lazy: added
-    up in the kernels that store them. (``dr.block_sum`` made one reduction kernel per channel, 3.5 ms
-    each at 1024^2 4 spp; evaluated on their own, the sums' gathers before the kernel's non-temporal
-    stores took 17-19 ms.)"""
+def _pixel_sums(values: list, first: mi.UInt32, n: int) -> list:
+    """Each pixel's sum of its ``n`` consecutive samples (from its lane ``first``), of every array of
+    ``values``, left lazy: added up in the kernels that store them. (``dr.block_sum`` made one
+    reduction kernel per channel, 3.5 ms each at 1024^2 4 spp; evaluated on their own, the sums'
+    gathers before the kernel's non-temporal stores took 17-19 ms.)"""
     if n == 1:
         return values
-    first = dr.arange(mi.UInt32, dr.width(values[0]) // n) * n
     out = []
     for v in values:
         total = dr.gather(type(v), v, first)
